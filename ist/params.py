@@ -1,0 +1,265 @@
+"""Load and check params.yaml before any long work starts.
+
+Every stage calls :func:`load` first. A bad value raises :class:`ParamError` with a one-line
+message that names the key (``pretrain.n_skills``) and what it allows, so a typo fails in
+a second instead of after an hour of DIAYN, and no earlier output is touched.
+"""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+from typing import Any, Callable
+
+import yaml
+
+
+class ParamError(ValueError):
+    """A params.yaml value that the pipeline cannot use."""
+
+
+# --- small validators: each returns the normalised value or raises ParamError ---------------
+
+def _int(lo: int | None = None, hi: int | None = None) -> Callable[[str, Any], int]:
+    def check(key: str, v: Any) -> int:
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise ParamError(f"{key} must be an integer{_range(lo, hi)}, got {v!r}")
+        if (lo is not None and v < lo) or (hi is not None and v > hi):
+            raise ParamError(f"{key} must be an integer{_range(lo, hi)}, got {v!r}")
+        return v
+    return check
+
+
+def _float(lo: float | None = None, hi: float | None = None, lo_open: bool = False) -> Callable[[str, Any], float]:
+    def check(key: str, v: Any) -> float:
+        ok = isinstance(v, (int, float)) and not isinstance(v, bool)
+        if ok:
+            v = float(v)
+            ok = not ((lo is not None and (v < lo or (lo_open and v == lo))) or (hi is not None and v > hi))
+        if not ok:
+            left = "(" if lo_open else "["
+            rng = f" in {left}{lo}, {hi if hi is not None else 'inf'}]" if lo is not None else ""
+            raise ParamError(f"{key} must be a number{rng}, got {v!r}")
+        return v
+    return check
+
+
+def _range(lo, hi) -> str:
+    if lo is not None and hi is not None:
+        return f" in [{lo}, {hi}]"
+    if lo is not None:
+        return f" >= {lo}"
+    return ""
+
+
+def _choice(*allowed: Any) -> Callable[[str, Any], Any]:
+    def check(key: str, v: Any) -> Any:
+        if v not in allowed:
+            raise ParamError(f"{key} must be one of {', '.join(map(str, allowed))}; got {v!r}")
+        return v
+    return check
+
+
+def _bool(key: str, v: Any) -> bool:
+    if not isinstance(v, bool):
+        raise ParamError(f"{key} must be true or false, got {v!r}")
+    return v
+
+
+def _sizes(key: str, v: Any) -> list[int]:
+    if not isinstance(v, list) or not v or any(isinstance(x, bool) or not isinstance(x, int) or x < 1 for x in v):
+        raise ParamError(f"{key} must be a non-empty list of positive integers (layer widths), got {v!r}")
+    return v
+
+
+def _alpha(key: str, v: Any) -> float | str:
+    if v == "auto":
+        return v
+    if isinstance(v, (int, float)) and not isinstance(v, bool) and v > 0:
+        return float(v)
+    raise ParamError(f"{key} must be 'auto' or a positive number, got {v!r}")
+
+
+def _n_components(key: str, v: Any) -> int | str:
+    if v == "auto":
+        return v
+    return _int(1)(key, v)
+
+
+def _methods(key: str, v: Any) -> list[str]:
+    allowed = ("ist", "pst", "pss", "sac")
+    if not isinstance(v, list) or not v:
+        raise ParamError(f"{key} must be a non-empty list drawn from {', '.join(allowed)}, got {v!r}")
+    for m in v:
+        if m not in allowed:
+            raise ParamError(f"{key}: unknown method {m!r}; allowed: {', '.join(allowed)}")
+    if len(set(v)) != len(v):
+        raise ParamError(f"{key} lists a method twice: {v!r}")
+    return v
+
+
+def _seeds(key: str, v: Any) -> list[int]:
+    if not isinstance(v, list) or not v or any(isinstance(s, bool) or not isinstance(s, int) or s < 0 for s in v):
+        raise ParamError(f"{key} must be a non-empty list of non-negative integers, got {v!r}")
+    if len(set(v)) != len(v):
+        raise ParamError(f"{key} lists a seed twice: {v!r}")
+    return v
+
+
+FAMILIES = ("hch", "hca", "hcu")
+
+SCHEMA: dict[str, Any] = {
+    "seed": _int(0),
+    "device": _choice("auto", "cpu", "cuda"),
+    "pretrain": {
+        "n_skills": _int(2),
+        "steps": _int(1),
+        "episode_steps": _int(1),
+        "hidden_sizes": _sizes,
+        "disc_hidden_sizes": _sizes,
+        "policy_lr": _float(0, lo_open=True),
+        "q_lr": _float(0, lo_open=True),
+        "disc_lr": _float(0, lo_open=True),
+        "batch_size": _int(1),
+        "buffer_size": _int(1),
+        "learning_starts": _int(0),
+        "gamma": _float(0, 1),
+        "tau": _float(0, 1, lo_open=True),
+        "alpha": _alpha,
+        "eval_episodes": _int(1),
+        "checkpoint_every": _int(1),
+        "gifs": _bool,
+    },
+    "collect": {
+        "L": _int(1),
+        "T": _int(1),
+        "K": _int(2),
+        "sampling": _choice("skills", "random"),
+    },
+    "ica": {
+        "n_components": _n_components,
+        "variance": _float(0, 1, lo_open=True),
+        "fun": _choice("logcosh", "exp", "cube", "sigmoid"),
+        "max_iter": _int(1),
+        "tol": _float(0, lo_open=True),
+    },
+    "distill": {
+        "hidden_sizes": _sizes,
+        "epochs": _int(1),
+        "batch_size": _int(1),
+        "lr": _float(0, lo_open=True),
+        "val_fraction": _float(0, 0.9, lo_open=True),
+    },
+    "transfer": {
+        "env": _choice(*FAMILIES, "all"),
+        "methods": _methods,
+        "seeds": _seeds,
+        "episodes": _int(1),
+        "eval_episodes": _int(0),
+        "max_steps": _int(1),
+        "hidden_sizes": _sizes,
+        "lr": _float(0, lo_open=True),
+        "gamma": _float(0, 1),
+        "tau": _float(0, 1, lo_open=True),
+        "batch_size": _int(1),
+        "buffer_size": _int(1),
+        "learning_starts": _int(0),
+        "alpha": _alpha,
+        "checkpoint_every": _int(1),
+        "gifs": _bool,
+    },
+    "envs": None,  # checked by _check_envs against ist.envs.validate_geometry
+}
+
+
+def _check_section(prefix: str, schema: dict, values: Any) -> dict:
+    if not isinstance(values, dict):
+        raise ParamError(f"{prefix} must be a mapping of keys {', '.join(schema)}, got {values!r}")
+    out = {}
+    for key, v in values.items():
+        if key not in schema:
+            raise ParamError(f"{prefix}.{key} is not a known key; allowed under {prefix}: {', '.join(schema)}")
+        out[key] = schema[key](f"{prefix}.{key}", v)
+    missing = [k for k in schema if k not in values]
+    if missing:
+        raise ParamError(f"{prefix} is missing {', '.join(f'{prefix}.{k}' for k in missing)}")
+    return out
+
+
+def _check_envs(values: Any) -> dict:
+    from ist.envs import validate_geometry  # deferred: importing envs loads MuJoCo
+
+    if not isinstance(values, dict):
+        raise ParamError(f"envs must map each of {', '.join(FAMILIES)} to {{levels: [...]}}, got {values!r}")
+    out = {}
+    for fam, spec in values.items():
+        if fam not in FAMILIES:
+            raise ParamError(f"envs.{fam} is not a target family; allowed: {', '.join(FAMILIES)}")
+        levels = spec.get("levels") if isinstance(spec, dict) else None
+        if not isinstance(levels, list) or not levels or set(spec) != {"levels"}:
+            raise ParamError(f"envs.{fam} must be {{levels: [geometry, ...]}} with at least one level, got {spec!r}")
+        checked = []
+        for i, geom in enumerate(levels):
+            if not isinstance(geom, dict):
+                raise ParamError(f"envs.{fam}.levels[{i}] must be a mapping of geometry keywords, got {geom!r}")
+            try:
+                checked.append(validate_geometry(fam, **geom))
+            except (TypeError, ValueError) as e:
+                raise ParamError(f"envs.{fam}.levels[{i}]: {e}") from None
+        out[fam] = {"levels": checked}
+    for fam in FAMILIES:
+        if fam not in out:
+            raise ParamError(f"envs is missing envs.{fam}")
+    return out
+
+
+def validate(params: dict) -> dict:
+    """Check a whole params dict (as read from params.yaml) and return a normalised copy."""
+    if not isinstance(params, dict):
+        raise ParamError(f"params.yaml must be a mapping, got {type(params).__name__}")
+    params = copy.deepcopy(params)
+    out: dict[str, Any] = {}
+    for key, v in params.items():
+        if key not in SCHEMA:
+            raise ParamError(f"{key} is not a known top-level key; allowed: {', '.join(SCHEMA)}")
+        rule = SCHEMA[key]
+        if key == "envs":
+            out[key] = _check_envs(v)
+        elif isinstance(rule, dict):
+            out[key] = _check_section(key, rule, v)
+        else:
+            out[key] = rule(key, v)
+    missing = [k for k in SCHEMA if k not in params]
+    if missing:
+        raise ParamError(f"params.yaml is missing {', '.join(missing)}")
+    if isinstance(out["ica"]["n_components"], int) and out["ica"]["n_components"] > out["pretrain"]["n_skills"]:
+        raise ParamError(
+            f"ica.n_components must be 'auto' or an integer in [1, pretrain.n_skills={out['pretrain']['n_skills']}], "
+            f"got {out['ica']['n_components']}"
+        )
+    return out
+
+
+def load(path: str | Path = "params.yaml") -> dict:
+    """Read params.yaml and validate it; raises :class:`ParamError` naming the bad key."""
+    path = Path(path)
+    if not path.exists():
+        raise ParamError(f"{path} not found: run from the project root (where dvc.yaml is)")
+    with open(path) as f:
+        return validate(yaml.safe_load(f))
+
+
+def families(params: dict) -> list[str]:
+    """The target families that `transfer.env` selects."""
+    env = params["transfer"]["env"]
+    return list(FAMILIES) if env == "all" else [env]
+
+
+def level_name(family: str, geometry: dict) -> str:
+    """A short, stable name of one env level, e.g. ``hch_d2.2_h0.3`` (used in paths and metrics)."""
+    return family + "".join(f"_{k}{geometry[k]:g}" for k in sorted(geometry))
+
+
+def target_levels(params: dict) -> list[tuple[str, dict]]:
+    """(family, geometry) for every level that the transfer stage trains on."""
+    return [(fam, geom) for fam in families(params) for geom in params["envs"][fam]["levels"]]

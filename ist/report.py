@@ -1,0 +1,170 @@
+"""Figures and tables: Fig. 1 (PCA spectrum), Fig. 6 (distillation loss), Fig. 7 (transfer returns),
+Table 1 (success rates), and the skills figure of DIAYN. Pure functions over plain data."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Iterable, Sequence
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+
+METHOD_LABELS = {"ist": "IST", "pst": "PST", "pss": "PSS", "sac": "SAC"}
+FAMILY_LABELS = {"hch": "HCH", "hca": "HCA", "hcu": "HCU"}
+
+
+def _save(fig, path: str | Path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
+    fig.savefig(tmp, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    tmp.replace(path)
+    return path
+
+
+def plot_skills(traces: Sequence[dict], path: str | Path, dt: float = 0.05) -> Path:
+    """Torso x and height over one episode of each skill (how differently the skills move)."""
+    fig, (ax_x, ax_z) = plt.subplots(1, 2, figsize=(11, 3.8))
+    for tr in traces:
+        t = np.arange(len(tr["x"])) * dt
+        ax_x.plot(t, np.asarray(tr["x"]) - tr["x"][0], label=f"skill {tr['skill']}")
+        ax_z.plot(t, tr["z"], label=f"skill {tr['skill']}")
+    ax_x.set(xlabel="time (s)", ylabel="torso x − x₀ (m)", title="Forward progress per skill")
+    ax_z.set(xlabel="time (s)", ylabel="torso height (m)", title="Torso height per skill")
+    ax_x.legend(fontsize=8, ncol=2)
+    return _save(fig, path)
+
+
+def plot_pca_spectrum(shares: Sequence[float], path: str | Path, n_components: int | None = None) -> Path:
+    """Fig. 1: each principal component's share of the primitive actions' variance."""
+    shares = np.asarray(shares)
+    k = np.arange(1, len(shares) + 1)
+    fig, ax = plt.subplots(figsize=(6, 3.8))
+    bars = ax.bar(k, 100 * shares, color="tab:blue", label="share")
+    ax.plot(k, 100 * np.cumsum(shares), "o-", color="tab:orange", label="cumulative")
+    for b, s in zip(bars, shares):
+        ax.annotate(f"{100 * s:.2f}%", (b.get_x() + b.get_width() / 2, b.get_height()), ha="center", va="bottom", fontsize=8)
+    if n_components:
+        ax.axvline(n_components + 0.5, color="gray", ls="--", lw=1, label=f"|Ẑ| = {n_components}")
+    ax.set(xlabel="principal component", ylabel="% of variance", title=f"PCA of {len(shares)} primitive skills' actions", xticks=k)
+    ax.legend(fontsize=8)
+    return _save(fig, path)
+
+
+def plot_distill_loss(log: Sequence[dict], path: str | Path) -> Path:
+    """Fig. 6: training and validation KL of the independent-skill network, log scale."""
+    df = pd.DataFrame(log)
+    fig, ax = plt.subplots(figsize=(6, 3.8))
+    ax.semilogy(df["epoch"], df["train_kl"], color="black", label="train")
+    ax.semilogy(df["epoch"], df["val_kl"], color="black", alpha=0.35, label="validation")
+    ax.set(xlabel="epoch", ylabel="KL(π̂θ ‖ N(μ, σ))", title="Distillation loss")
+    ax.legend()
+    return _save(fig, path)
+
+
+def smooth(y: np.ndarray, window: int) -> np.ndarray:
+    """Trailing moving average (the first points average what exists so far)."""
+    y = np.asarray(y, dtype=float)
+    if window <= 1 or len(y) == 0:
+        return y
+    c = np.cumsum(np.insert(y, 0, 0.0))
+    idx = np.arange(1, len(y) + 1)
+    lo = np.maximum(idx - window, 0)
+    return (c[idx] - c[lo]) / (idx - lo)
+
+
+def plot_transfer(curves: dict[str, dict[str, list[np.ndarray]]], levels: Sequence[str], path: str | Path,
+                  title: str, window: int = 10) -> Path:
+    """Fig. 7: smoothed return per episode of each method on each level; band = min..max over seeds."""
+    fig, axes = plt.subplots(1, len(levels), figsize=(5 * len(levels), 3.6), squeeze=False)
+    for ax, level in zip(axes[0], levels):
+        for method, per_level in curves.items():
+            runs = [smooth(r, window) for r in per_level.get(level, []) if len(r)]
+            if not runs:
+                continue
+            n = min(len(r) for r in runs)
+            stack = np.stack([r[:n] for r in runs])
+            x = np.arange(1, n + 1)
+            line, = ax.plot(x, stack.mean(0), label=METHOD_LABELS.get(method, method))
+            if len(runs) > 1:
+                ax.fill_between(x, stack.min(0), stack.max(0), color=line.get_color(), alpha=0.2)
+        ax.set(xlabel="episode", ylabel="return", title=level)
+        ax.legend(fontsize=8)
+    fig.suptitle(title)
+    return _save(fig, path)
+
+
+def bootstrap_ci(values: Sequence[float], n_boot: int = 2000, seed: int = 0, level: float = 0.95) -> tuple[float, float]:
+    """Percentile bootstrap interval of the mean (seeded, so tables are reproducible)."""
+    v = np.asarray(values, dtype=float)
+    if len(v) < 2:
+        return (float(v.mean()), float(v.mean())) if len(v) else (math.nan, math.nan)
+    rng = np.random.default_rng(seed)
+    means = v[rng.integers(0, len(v), size=(n_boot, len(v)))].mean(axis=1)
+    lo, hi = np.quantile(means, [(1 - level) / 2, (1 + level) / 2])
+    return float(lo), float(hi)
+
+
+def success_cell(rates: Sequence[float]) -> str:
+    """A Table 1 cell: '—' where no run ever succeeded, else the mean % (with a 95% CI over seeds)."""
+    rates = [r for r in rates if not math.isnan(r)]
+    if not rates:
+        return "n/a"
+    if max(rates) == 0:
+        return "—"
+    mean = 100 * float(np.mean(rates))
+    if len(rates) == 1:
+        return f"{mean:.1f}%"
+    lo, hi = bootstrap_ci(rates)
+    return f"{mean:.1f}% [{100 * lo:.1f}, {100 * hi:.1f}]"
+
+
+def success_table(runs: Iterable[dict], methods: Sequence[str], columns: Sequence[tuple[str, str]],
+                  labels: dict[str, str] | None = None) -> pd.DataFrame:
+    """Table 1: methods as rows, (family, level) columns; each run dict has method, level, success_rate.
+
+    ``labels`` maps a level name to its column heading (e.g. ``hch_d2.2_h0.3`` -> ``d=2.2 h=0.3``).
+    """
+    labels = labels or {}
+    runs = list(runs)
+    data = {}
+    for fam, level in columns:
+        col = []
+        for m in methods:
+            col.append(success_cell([r["success_rate"] for r in runs if r["method"] == m and r["level"] == level]))
+        data[(FAMILY_LABELS.get(fam, fam), labels.get(level, level))] = col
+    df = pd.DataFrame(data, index=[METHOD_LABELS.get(m, m) for m in methods])
+    df.columns = pd.MultiIndex.from_tuples(df.columns, names=["env", "level"])
+    df.index.name = "method"
+    return df
+
+
+def table_markdown(df: pd.DataFrame) -> str:
+    """Markdown with the family on a header row of its own, as the paper's Table 1."""
+    fams = [f for f, _ in df.columns]
+    levels = [lvl for _, lvl in df.columns]
+    head1 = "| Environment | " + " | ".join(f if i == 0 or fams[i - 1] != f else "" for i, f in enumerate(fams)) + " |"
+    head2 = "| | " + " | ".join(levels) + " |"
+    sep = "|---|" + "---|" * len(levels)
+    rows = [f"| {idx} | " + " | ".join(df.loc[idx]) + " |" for idx in df.index]
+    return "\n".join([head1, sep, head2, *rows]) + "\n"
+
+
+def level_label(geometry: dict) -> str:
+    """Column label of a level, as in the paper's Table 1: ``d=2.2 h=0.3``, ``u=8°``."""
+    return " ".join(f"{k}={v:g}°" if k == "u" else f"{k}={v:g}" for k, v in geometry.items())
+
+
+def flat_metrics(runs: Iterable[dict]) -> dict[str, float]:
+    """Flat DVC metrics: ``<method>.<level>.success_rate`` (mean over seeds) and friends."""
+    out: dict[str, list[float]] = {}
+    for r in runs:
+        for key in ("success_rate", "eval_success_rate", "mean_return"):
+            out.setdefault(f"{r['method']}.{r['level']}.{key}", []).append(float(r[key]))
+    return {k: float(np.mean(v)) for k, v in sorted(out.items())}
