@@ -1,0 +1,467 @@
+"""The source env (HalfCheetah-v5) and the three target envs of the paper (Figure 5).
+
+Short names: ``hc`` (source), ``hch`` (hurdle), ``hca`` (ascending ramp), ``hcu`` (upstairs)::
+
+    from ist import envs
+    env = envs.make("hch", d=2.2, h=0.3)                   # or gymnasium.make("ist/HalfCheetahHurdle-v0", d=2.2, h=0.3)
+    envs.validate_geometry("hcu", h=0.7)                   # ValueError: hcu: h must be in (0, 0.6] m, got 0.7
+
+Models. Every model is generated in code from the stock ``half_cheetah.xml`` that Gymnasium
+ships: its deprecated ``settotalmass="14"`` is replaced by the equivalent geom density (so the
+compiled cheetah has the same masses and inertias as HalfCheetah-v5's), and the obstacles are
+added as world boxes with ``contype="1" conaffinity="1"`` (the stock default class has
+``conaffinity="0"``, which would make them ghosts the cheetah runs through). Obstacles span
+the track, |y| <= 1 m (the cheetah is planar at y = 0). The generated XML is cached in
+``$IST_CACHE_DIR`` (default ``<tmp>/ist-mjcf-<uid>``) under its content hash, written
+atomically (temporary file + rename), so concurrent processes are safe.
+
+Geometry (x is along the track, the torso starts at x = 0, z = 0.7 m):
+
+- ``hch`` (d, h): one box hurdle, 0.2 m thick along x, height h, centred at
+  ``x_c = 1.0 + 0.5 * (d - 2.2)``: the rule that maps the authors' two settings
+  (x_c = 1.0 for d = 2.2, x_c = 1.5 for d = 3.2). Success: torso x > d, not flipped.
+  d in [2.2, 20] m (below 2.2 the hurdle would touch the cheetah's start pose; d always lies
+  past the far face x_c + 0.1 = 0.5 d), h in (0, 1.0] m.
+- ``hca`` (u, degrees): flat floor, a ramp of slope u from its foot at x = 5 m up to a
+  platform 1 m high (top edge at x = 5 + 1/tan u), 20 m long. Success: torso at least 1 m
+  above its start height, not flipped. The start height is the model's initial torso height
+  (0.7 m, before reset noise), so success is ``rootz = qpos[1] >= 1.0``; measuring from the
+  noisy reset pose would move the bar by up to +-0.1 m from episode to episode.
+  u in (0, 45) degrees.
+- ``hcu`` (h): three steps, 2 m deep, on x in [1,3], [3,5], [5,7], tops at h, 2h, 3h.
+  Success: torso x > 6 (on the top step), not flipped. h in (0, 0.6] m.
+
+"Not flipped": torso pitch ``rooty = qpos[2]`` in (-2.85, 3) rad (raw angle, not wrapped:
+a full somersault counts as flipped).
+
+Reward of the target envs (the authors' code), a step of 0.05 s:
+``dx/dt - 0.1 * ||a||^2 - 1``, plus HCA ``+ rootz``, HCU ``+ rootz - 0.5 * pitch``, where the
+"torso height" rootz = qpos[1] is the torso's height above its initial 0.7 m; on success the
+bonus (HCH +500, HCA +1500, HCU +1500) is added and the episode ends (``terminated=True``).
+Time limit: ``max_steps`` (default 500) gives ``truncated=True``. ``info["success"]`` is a bool
+in every step's info and in reset's (False). ``hc`` is HalfCheetah-v5 itself (its reward,
+never terminates, truncates at 1000 steps unless ``max_steps`` is given), on the same
+generated cheetah model (identical compiled arrays, no deprecation warning).
+
+Observation of the target envs (float64, 21 floats): the 17 of HalfCheetah-v5
+(``qpos[1:]``, ``qvel``), then ``TASK_FEATURES``:
+
+- ``x``: torso x (m);
+- ``dx_obstacle``: signed distance from the torso x to the near (-x) edge of the next
+  obstacle, the first whose far edge is still ahead of the torso (the last one once all are
+  passed); negative once the torso is over or past that edge. HCA's obstacle is the ramp and
+  platform together (near edge: the ramp foot at x = 5);
+- ``obstacle_height``: that obstacle's top height (m): h for HCH, 1 for HCA, (i+1) h for HCU;
+- ``height_above_ground``: torso z minus the terrain height directly below the torso (m).
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import math
+import os
+import tempfile
+import xml.etree.ElementTree as ET
+from pathlib import Path
+from typing import Any
+
+from ist.render import setup_gl
+
+setup_gl()  # before mujoco is first imported
+
+import gymnasium  # noqa: E402
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+from gymnasium import utils  # noqa: E402
+from gymnasium.envs.mujoco.half_cheetah_v5 import HalfCheetahEnv  # noqa: E402
+from gymnasium.spaces import Box  # noqa: E402
+
+__all__ = [
+    "SOURCE_OBS_DIM", "TASK_FEATURES", "TASK_OBS_DIM", "TARGET_OBS_DIM", "ENV_NAMES", "ENV_IDS",
+    "DEFAULT_GEOMETRY", "validate_geometry", "make", "model_xml", "hurdle_x", "ramp_top_x",
+    "HalfCheetahHurdleEnv", "HalfCheetahAscendingEnv", "HalfCheetahUpstairsEnv",
+]
+
+SOURCE_OBS_DIM = 17
+TASK_FEATURES = ("x", "dx_obstacle", "obstacle_height", "height_above_ground")
+TASK_OBS_DIM = len(TASK_FEATURES)
+TARGET_OBS_DIM = SOURCE_OBS_DIM + TASK_OBS_DIM
+ENV_NAMES = ("hc", "hch", "hca", "hcu")
+ENV_IDS = {
+    "hc": "HalfCheetah-v5",
+    "hch": "ist/HalfCheetahHurdle-v0",
+    "hca": "ist/HalfCheetahAscending-v0",
+    "hcu": "ist/HalfCheetahUpstairs-v0",
+}
+DEFAULT_GEOMETRY: dict[str, dict[str, float]] = {
+    "hc": {},
+    "hch": {"d": 2.2, "h": 0.3},
+    "hca": {"u": 8.0},
+    "hcu": {"h": 0.25},
+}
+# (low, high, low_open, high_open, unit) of each geometry parameter
+_BOUNDS: dict[str, dict[str, tuple[float, float, bool, bool, str]]] = {
+    "hch": {"d": (2.2, 20.0, False, False, "m"), "h": (0.0, 1.0, True, False, "m")},
+    "hca": {"u": (0.0, 45.0, True, True, "degrees")},
+    "hcu": {"h": (0.0, 0.6, True, False, "m")},
+}
+_MAKE_KEYWORDS = ("max_steps", "render_mode", "width", "height")
+
+PITCH_RANGE = (-2.85, 3.0)
+SUCCESS_BONUS = {"hch": 500.0, "hca": 1500.0, "hcu": 1500.0}
+HURDLE_THICKNESS = 0.2
+RAMP_FOOT_X = 5.0
+PLATFORM_HEIGHT = 1.0
+PLATFORM_LENGTH = 20.0
+STEP_DEPTH = 2.0
+STEPS_START_X = 1.0
+HCU_SUCCESS_X = 6.0
+TRACK_HALF_WIDTH = 1.0
+_OBSTACLE_RGBA = "0.45 0.5 0.75 1"
+_FINISH_RGBA = "0.9 0.15 0.15 0.35"
+
+
+# --------------------------------------------------------------------------- geometry
+def _fmt_interval(lo: float, hi: float, lo_open: bool, hi_open: bool) -> str:
+    return f"{'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
+
+
+def validate_geometry(name: str, **geometry: Any) -> dict[str, float]:
+    """Check an env's geometry without building it; return it normalised (floats, defaults filled).
+
+    Raises:
+        ValueError: unknown env name, unknown keyword, a non-numeric value or one out of range;
+            the message names the parameter and its allowed values, e.g.
+            ``hch: h must be in (0, 1] m, got -0.1``.
+    """
+    if name not in ENV_NAMES:
+        raise ValueError(f"env name must be one of {list(ENV_NAMES)}, got {name!r}")
+    bounds = _BOUNDS.get(name, {})
+    unknown = sorted(set(geometry) - set(bounds))
+    if unknown:
+        allowed = sorted(bounds) if bounds else "none"
+        raise ValueError(f"{name}: unknown geometry keyword(s) {unknown}; allowed: {allowed}")
+    out: dict[str, float] = {}
+    for key, (lo, hi, lo_open, hi_open, unit) in bounds.items():
+        raw = geometry.get(key, DEFAULT_GEOMETRY[name][key])
+        interval = _fmt_interval(lo, hi, lo_open, hi_open)
+        if isinstance(raw, bool):
+            raise ValueError(f"{name}: {key} must be a number in {interval} {unit}, got {raw!r}")
+        try:
+            val = float(raw)
+        except (TypeError, ValueError):
+            raise ValueError(f"{name}: {key} must be a number in {interval} {unit}, got {raw!r}") from None
+        ok = math.isfinite(val) and (val > lo if lo_open else val >= lo) and (val < hi if hi_open else val <= hi)
+        if not ok:
+            raise ValueError(f"{name}: {key} must be in {interval} {unit}, got {raw!r}")
+        out[key] = val
+    if name == "hch":
+        far_face = hurdle_x(out["d"]) + HURDLE_THICKNESS / 2
+        if out["d"] <= far_face:  # cannot happen with the rule and d >= 2.2; kept as the contract
+            raise ValueError(f"hch: d must lie past the hurdle's far face x = {far_face:g} m, got {out['d']!r}")
+    return out
+
+
+def hurdle_x(d: float) -> float:
+    """Centre x of the HCH hurdle for finish line ``d``: 1.0 + 0.5 (d - 2.2) (authors: 1.0 at 2.2, 1.5 at 3.2)."""
+    return 1.0 + 0.5 * (d - 2.2)
+
+
+def ramp_top_x(u: float) -> float:
+    """x where HCA's ramp of slope ``u`` degrees meets the 1 m platform."""
+    return RAMP_FOOT_X + PLATFORM_HEIGHT / math.tan(math.radians(u))
+
+
+def _obstacles(name: str, g: dict[str, float]) -> list[tuple[float, float, float]]:
+    """(near x, far x, top height) of each obstacle, in track order."""
+    if name == "hch":
+        xc = hurdle_x(g["d"])
+        return [(xc - HURDLE_THICKNESS / 2, xc + HURDLE_THICKNESS / 2, g["h"])]
+    if name == "hca":
+        return [(RAMP_FOOT_X, ramp_top_x(g["u"]) + PLATFORM_LENGTH, PLATFORM_HEIGHT)]
+    if name == "hcu":
+        return [(STEPS_START_X + STEP_DEPTH * i, STEPS_START_X + STEP_DEPTH * (i + 1), (i + 1) * g["h"])
+                for i in range(3)]
+    return []
+
+
+# --------------------------------------------------------------------------- MJCF
+def _stock_xml_path() -> Path:
+    return Path(gymnasium.__file__).parent / "envs" / "mujoco" / "assets" / "half_cheetah.xml"
+
+
+def _f(*xs: float) -> str:
+    return " ".join(repr(float(x)) for x in xs)
+
+
+@functools.lru_cache(maxsize=1)
+def _cheetah_density() -> float:
+    """Geom density that gives the stock total mass (14 kg) without ``settotalmass``."""
+    root = ET.parse(_stock_xml_path()).getroot()
+    compiler = root.find("compiler")
+    total = float(compiler.attrib.pop("settotalmass"))
+    model = mujoco.MjModel.from_xml_string(ET.tostring(root, encoding="unicode"))
+    default_density = 1000.0  # MuJoCo's default geom density
+    return default_density * total / float(model.body_mass.sum())
+
+
+def _box(parent: ET.Element, name: str, pos: tuple[float, float, float], size: tuple[float, float, float],
+         quat: tuple[float, float, float, float] | None = None) -> None:
+    attrs = {"name": name, "type": "box", "pos": _f(*pos), "size": _f(*size), "contype": "1",
+             "conaffinity": "1", "condim": "3", "rgba": _OBSTACLE_RGBA}
+    if quat is not None:
+        attrs["quat"] = _f(*quat)
+    ET.SubElement(parent, "geom", attrs)
+
+
+def _finish_site(parent: ET.Element, x: float) -> None:
+    """A translucent, visual-only marker of the finish line (sites never collide nor hit rays)."""
+    ET.SubElement(parent, "site", {"name": "finish", "type": "box", "pos": _f(x, 0, 0.75),
+                                   "size": _f(0.01, TRACK_HALF_WIDTH, 0.75), "rgba": _FINISH_RGBA})
+
+
+def model_xml(name: str, **geometry: Any) -> str:
+    """The MJCF text of env ``name`` at ``geometry`` (``hc``: the plain cheetah)."""
+    g = validate_geometry(name, **geometry)
+    root = ET.parse(_stock_xml_path()).getroot()
+    root.set("model", f"cheetah-{name}")
+    root.find("compiler").attrib.pop("settotalmass", None)
+    root.find("default").find("geom").set("density", repr(_cheetah_density()))  # replaces settotalmass
+    world = root.find("worldbody")
+    w = TRACK_HALF_WIDTH
+    if name == "hch":
+        (x0, x1, h), = _obstacles(name, g)
+        _box(world, "hurdle", (0.5 * (x0 + x1), 0.0, h / 2), (HURDLE_THICKNESS / 2, w, h / 2))
+        _finish_site(world, g["d"])
+    elif name == "hca":
+        u = math.radians(g["u"])
+        length = PLATFORM_HEIGHT / math.sin(u)  # along the slope, foot to top edge
+        extra, half_t = 0.5, 0.25  # ramp continues 0.5 m below the floor; 0.5 m thick
+        tx, tz, nx, nz = math.cos(u), math.sin(u), -math.sin(u), math.cos(u)
+        s_mid = 0.5 * (length - extra)
+        centre = (RAMP_FOOT_X + s_mid * tx - half_t * nx, 0.0, s_mid * tz - half_t * nz)
+        quat = (math.cos(-u / 2), 0.0, math.sin(-u / 2), 0.0)  # rotate -u about y: box x -> (cos u, sin u)
+        _box(world, "ramp", centre, (0.5 * (length + extra), w, half_t), quat)
+        x_top = ramp_top_x(g["u"])
+        _box(world, "platform", (x_top + PLATFORM_LENGTH / 2, 0.0, PLATFORM_HEIGHT / 2),
+             (PLATFORM_LENGTH / 2, w, PLATFORM_HEIGHT / 2))
+    elif name == "hcu":
+        for i, (x0, x1, top) in enumerate(_obstacles(name, g)):
+            _box(world, f"step{i}", (0.5 * (x0 + x1), 0.0, top / 2), (0.5 * (x1 - x0), w, top / 2))
+        _finish_site(world, HCU_SUCCESS_X)
+    # obstacles right after the floor, before the cheetah's body
+    torso = world.find("body")
+    world.remove(torso)
+    world.append(torso)
+    ET.indent(root)
+    return ET.tostring(root, encoding="unicode")
+
+
+def _cache_dir() -> Path:
+    env_dir = os.environ.get("IST_CACHE_DIR")
+    uid = os.getuid() if hasattr(os, "getuid") else 0
+    return Path(env_dir) if env_dir else Path(tempfile.gettempdir()) / f"ist-mjcf-{uid}"
+
+
+def model_path(name: str, **geometry: Any) -> str:
+    """Path of the cached MJCF file of env ``name`` at ``geometry`` (written atomically once)."""
+    xml = model_xml(name, **geometry)
+    digest = hashlib.sha256(xml.encode()).hexdigest()[:16]
+    path = _cache_dir() / f"{name}-{digest}.xml"
+    if not path.exists():
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        try:
+            with os.fdopen(fd, "w") as f:
+                f.write(xml)
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+    return str(path)
+
+
+# --------------------------------------------------------------------------- envs
+class _TargetEnv(HalfCheetahEnv):
+    """HalfCheetah-v5 on a generated track with one family of obstacles (see the module doc)."""
+
+    family: str = ""
+
+    def __init__(self, geometry: dict[str, Any], max_steps: int = 500, **kwargs: Any):
+        self.geometry = validate_geometry(self.family, **geometry)
+        if isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer)) or max_steps < 1:
+            raise ValueError(f"{self.family}: max_steps must be a positive integer, got {max_steps!r}")
+        self.max_steps = int(max_steps)
+        self._obstacle_list = _obstacles(self.family, self.geometry)
+        self._bonus = SUCCESS_BONUS[self.family]
+        self._elapsed = 0
+        if "xml_file" in kwargs:
+            raise ValueError(f"{self.family}: xml_file is generated from the geometry; do not pass it")
+        if kwargs.get("camera_name") is None and kwargs.get("camera_id") is None:
+            kwargs["camera_name"] = "track"  # the model's camera that follows the cheetah
+        super().__init__(xml_file=model_path(self.family, **self.geometry), **kwargs)
+        utils.EzPickle.__init__(self, max_steps=max_steps, **self.geometry, **kwargs)
+        self.observation_space = Box(low=-np.inf, high=np.inf, shape=(TARGET_OBS_DIM,), dtype=np.float64)
+        self.observation_structure = {**self.observation_structure, "task": TASK_OBS_DIM}
+        torso = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, "torso")
+        self._torso_z0 = float(self.model.body_pos[torso][2])
+
+    # terrain ----------------------------------------------------------------
+    def ground_height(self, x: float) -> float:
+        """Terrain height (m) at track position ``x``."""
+        for x0, x1, top in self._obstacle_list:
+            if x0 <= x <= x1:
+                return top
+        return 0.0
+
+    def scene_extent(self) -> tuple[float, float, float]:
+        """(x_lo, x_hi, z_top) a camera should frame to show the cheetah and the task."""
+        raise NotImplementedError
+
+    def _task_features(self) -> tuple[float, float, float, float]:
+        x = float(self.data.qpos[0])
+        nxt = self._obstacle_list[-1]
+        for ob in self._obstacle_list:
+            if x < ob[1]:
+                nxt = ob
+                break
+        z = self._torso_z0 + float(self.data.qpos[1])
+        return x, nxt[0] - x, nxt[2], z - self.ground_height(x)
+
+    def _get_obs(self) -> np.ndarray:
+        qpos, qvel = self.data.qpos, self.data.qvel
+        return np.concatenate((qpos[1:], qvel, self._task_features()))
+
+    # task -------------------------------------------------------------------
+    def _not_flipped(self) -> bool:
+        return PITCH_RANGE[0] < float(self.data.qpos[2]) < PITCH_RANGE[1]
+
+    def _reached(self) -> bool:
+        raise NotImplementedError
+
+    def _shaping(self) -> float:
+        return 0.0
+
+    def step(self, action: np.ndarray):
+        x_before = float(self.data.qpos[0])
+        self.do_simulation(action, self.frame_skip)
+        x_after = float(self.data.qpos[0])
+        x_velocity = (x_after - x_before) / self.dt
+        ctrl_cost = self.control_cost(action)
+        shaping = self._shaping()
+        success = bool(self._reached() and self._not_flipped())
+        reward = x_velocity - ctrl_cost - 1.0 + shaping + (self._bonus if success else 0.0)
+        self._elapsed += 1
+        truncated = (not success) and self._elapsed >= self.max_steps
+        info = {"x_position": x_after, "x_velocity": x_velocity, "reward_forward": x_velocity,
+                "reward_ctrl": -ctrl_cost, "reward_shaping": shaping, "success": success}
+        if self.render_mode == "human":
+            self.render()
+        return self._get_obs(), float(reward), success, truncated, info
+
+    def reset_model(self) -> np.ndarray:
+        self._elapsed = 0
+        return super().reset_model()
+
+    def _get_reset_info(self) -> dict[str, Any]:
+        return {"x_position": float(self.data.qpos[0]), "success": False}
+
+
+class HalfCheetahHurdleEnv(_TargetEnv):
+    """HCH: one hurdle of height ``h`` m; success when the torso passes x > ``d`` m, not flipped."""
+
+    family = "hch"
+
+    def __init__(self, d: float = 2.2, h: float = 0.3, max_steps: int = 500, **kwargs: Any):
+        super().__init__({"d": d, "h": h}, max_steps=max_steps, **kwargs)
+        self._d = self.geometry["d"]
+
+    def _reached(self) -> bool:
+        return float(self.data.qpos[0]) > self._d
+
+    def scene_extent(self) -> tuple[float, float, float]:
+        return -1.2, self._d + 0.6, self.geometry["h"]
+
+
+class HalfCheetahAscendingEnv(_TargetEnv):
+    """HCA: a ramp of slope ``u`` degrees up to a 1 m platform; success when the torso is 1 m higher."""
+
+    family = "hca"
+
+    def __init__(self, u: float = 8.0, max_steps: int = 500, **kwargs: Any):
+        super().__init__({"u": u}, max_steps=max_steps, **kwargs)
+        self._tan_u = math.tan(math.radians(self.geometry["u"]))
+        self._x_top = ramp_top_x(self.geometry["u"])
+
+    def ground_height(self, x: float) -> float:
+        if x < RAMP_FOOT_X:
+            return 0.0
+        if x < self._x_top:
+            return (x - RAMP_FOOT_X) * self._tan_u
+        return PLATFORM_HEIGHT if x <= self._x_top + PLATFORM_LENGTH else 0.0
+
+    def _reached(self) -> bool:
+        return float(self.data.qpos[1]) >= PLATFORM_HEIGHT  # torso 1 m above its initial height
+
+    def _shaping(self) -> float:
+        return float(self.data.qpos[1])
+
+    def scene_extent(self) -> tuple[float, float, float]:
+        return -1.2, self._x_top + 1.0, PLATFORM_HEIGHT
+
+
+class HalfCheetahUpstairsEnv(_TargetEnv):
+    """HCU: three 2 m steps of rise ``h`` m on x in [1, 7]; success when the torso passes x > 6."""
+
+    family = "hcu"
+
+    def __init__(self, h: float = 0.25, max_steps: int = 500, **kwargs: Any):
+        super().__init__({"h": h}, max_steps=max_steps, **kwargs)
+
+    def _reached(self) -> bool:
+        return float(self.data.qpos[0]) > HCU_SUCCESS_X
+
+    def _shaping(self) -> float:
+        return float(self.data.qpos[1]) - 0.5 * float(self.data.qpos[2])
+
+    def scene_extent(self) -> tuple[float, float, float]:
+        return -1.2, 7.6, 3 * self.geometry["h"]
+
+
+_CLASSES = {"hch": HalfCheetahHurdleEnv, "hca": HalfCheetahAscendingEnv, "hcu": HalfCheetahUpstairsEnv}
+
+for _name, _cls in _CLASSES.items():
+    if ENV_IDS[_name] not in gymnasium.registry:
+        gymnasium.register(id=ENV_IDS[_name], entry_point=f"{__name__}:{_cls.__name__}")
+
+
+def make(name: str, **kwargs: Any) -> gymnasium.Env:
+    """Build env ``name`` (one of ``ENV_NAMES``) through ``gymnasium.make``.
+
+    Keywords: the geometry (hch: d, h; hca: u; hcu: h; hc: none) and ``max_steps``,
+    ``render_mode``, ``width``, ``height``. Target envs render from the model's tracking
+    camera. ``hc`` is HalfCheetah-v5 on the generated (identical, warning-free) cheetah model,
+    truncated at 1000 steps unless ``max_steps`` is given.
+
+    Raises:
+        ValueError: unknown name or keyword, or bad geometry (see :func:`validate_geometry`).
+    """
+    if name not in ENV_NAMES:
+        raise ValueError(f"env name must be one of {list(ENV_NAMES)}, got {name!r}")
+    allowed = set(_BOUNDS.get(name, {})) | set(_MAKE_KEYWORDS)
+    unknown = sorted(set(kwargs) - allowed)
+    if unknown:
+        raise ValueError(f"{name}: unknown keyword(s) {unknown}; allowed: {sorted(allowed)}")
+    extra = {k: kwargs.pop(k) for k in _MAKE_KEYWORDS if k in kwargs}
+    geometry = validate_geometry(name, **kwargs)
+    max_steps = extra.pop("max_steps", None)
+    if max_steps is not None and (isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer))
+                                  or max_steps < 1):
+        raise ValueError(f"{name}: max_steps must be a positive integer, got {max_steps!r}")
+    if name == "hc":
+        return gymnasium.make(ENV_IDS["hc"], xml_file=model_path("hc"), camera_name="track",
+                              max_episode_steps=1000 if max_steps is None else int(max_steps), **extra)
+    if max_steps is not None:
+        extra["max_steps"] = int(max_steps)
+    return gymnasium.make(ENV_IDS[name], **geometry, **extra)
