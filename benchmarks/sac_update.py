@@ -1,0 +1,208 @@
+"""Speed of one SAC gradient step: the project's ``ist.sac.SAC.update`` against a CleanRL-style baseline.
+
+Sizes: obs 17, act 6 (HalfCheetah), 2x256 ReLU networks, batch 256, fp32, autotuned alpha.
+The baseline is a plain eager PyTorch update as in CleanRL's ``sac_continuous_action.py``:
+two separate Q networks, separate Adam optimizers for critics / actor / alpha, ``zero_grad``
++ ``backward`` + ``step``, and a Python loop over parameters for the Polyak target update.
+Both sample their batches from preallocated tensors with a seeded ``torch.Generator``.
+
+The two are measured in the same process, in alternating rounds (so a neighbour's load hits
+both alike), after warm-up; the first (compiling) call of the project's update is timed
+separately as ``compile_seconds``. ``torch.set_num_threads`` is set to ``--threads`` (default:
+all cores, 2 here): the update's 256-wide products use both cores well.
+
+    python benchmarks/sac_update.py --json          # one JSON object (DESIGN.md contract)
+    python benchmarks/sac_update.py --json --eager  # also the project's update without compile (a list)
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import time
+
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+from ist.sac import SAC, SACConfig
+
+OBS_DIM, ACT_DIM, HIDDEN, BATCH = 17, 6, 256, 256
+
+
+# ----------------------------------------------------------------------------- CleanRL-style baseline
+
+
+class SoftQNetwork(nn.Module):
+    def __init__(self):
+        super().__init__()
+        self.fc1 = nn.Linear(OBS_DIM + ACT_DIM, HIDDEN)
+        self.fc2 = nn.Linear(HIDDEN, HIDDEN)
+        self.fc3 = nn.Linear(HIDDEN, 1)
+
+    def forward(self, x, a):
+        x = torch.cat([x, a], 1)
+        x = F.relu(self.fc1(x))
+        x = F.relu(self.fc2(x))
+        return self.fc3(x)
+
+
+class BaselineActor(nn.Module):
+    def __init__(self):
+        super().__init__()
+        self.fc1 = nn.Linear(OBS_DIM, HIDDEN)
+        self.fc2 = nn.Linear(HIDDEN, HIDDEN)
+        self.fc_mean = nn.Linear(HIDDEN, ACT_DIM)
+        self.fc_logstd = nn.Linear(HIDDEN, ACT_DIM)
+
+    def forward(self, x):
+        x = F.relu(self.fc1(x))
+        x = F.relu(self.fc2(x))
+        mean = self.fc_mean(x)
+        log_std = torch.tanh(self.fc_logstd(x))
+        return mean, -5 + 0.5 * (2 - (-5)) * (log_std + 1)
+
+    def get_action(self, x):
+        mean, log_std = self(x)
+        normal = torch.distributions.Normal(mean, log_std.exp())
+        x_t = normal.rsample()
+        y_t = torch.tanh(x_t)
+        log_prob = normal.log_prob(x_t) - torch.log(1 - y_t.pow(2) + 1e-6)
+        return y_t, log_prob.sum(1, keepdim=True)
+
+
+class BaselineSAC:
+    """CleanRL's update, verbatim in structure (every step updates the actor, like the project)."""
+
+    def __init__(self, data: dict[str, torch.Tensor], seed: int = 0):
+        torch.manual_seed(seed)
+        self.actor = BaselineActor()
+        self.qf1, self.qf2 = SoftQNetwork(), SoftQNetwork()
+        self.qf1_target, self.qf2_target = SoftQNetwork(), SoftQNetwork()
+        self.qf1_target.load_state_dict(self.qf1.state_dict())
+        self.qf2_target.load_state_dict(self.qf2.state_dict())
+        self.q_optimizer = torch.optim.Adam(list(self.qf1.parameters()) + list(self.qf2.parameters()), lr=1e-3)
+        self.actor_optimizer = torch.optim.Adam(list(self.actor.parameters()), lr=3e-4)
+        self.target_entropy = -float(ACT_DIM)
+        self.log_alpha = torch.zeros(1, requires_grad=True)
+        self.alpha = self.log_alpha.exp().item()
+        self.a_optimizer = torch.optim.Adam([self.log_alpha], lr=3e-4)
+        self.data, self.gen, self.gamma, self.tau = data, torch.Generator().manual_seed(seed), 0.99, 0.005
+
+    def update(self):
+        idx = torch.randint(0, self.data["obs"].shape[0], (BATCH,), generator=self.gen)
+        obs, act, nobs = self.data["obs"][idx], self.data["act"][idx], self.data["next_obs"][idx]
+        rew, done = self.data["rew"][idx], self.data["terminated"][idx]
+        with torch.no_grad():
+            next_actions, next_log_pi = self.actor.get_action(nobs)
+            qf1_next = self.qf1_target(nobs, next_actions)
+            qf2_next = self.qf2_target(nobs, next_actions)
+            min_qf_next = torch.min(qf1_next, qf2_next) - self.alpha * next_log_pi
+            next_q = rew.flatten() + (1 - done.flatten()) * self.gamma * min_qf_next.view(-1)
+        qf1_a = self.qf1(obs, act).view(-1)
+        qf2_a = self.qf2(obs, act).view(-1)
+        qf_loss = F.mse_loss(qf1_a, next_q) + F.mse_loss(qf2_a, next_q)
+        self.q_optimizer.zero_grad()
+        qf_loss.backward()
+        self.q_optimizer.step()
+
+        pi, log_pi = self.actor.get_action(obs)
+        min_qf_pi = torch.min(self.qf1(obs, pi), self.qf2(obs, pi))
+        actor_loss = ((self.alpha * log_pi) - min_qf_pi).mean()
+        self.actor_optimizer.zero_grad()
+        actor_loss.backward()
+        self.actor_optimizer.step()
+
+        with torch.no_grad():
+            _, log_pi = self.actor.get_action(obs)
+        alpha_loss = (-self.log_alpha.exp() * (log_pi + self.target_entropy)).mean()
+        self.a_optimizer.zero_grad()
+        alpha_loss.backward()
+        self.a_optimizer.step()
+        self.alpha = self.log_alpha.exp().item()
+
+        for param, target_param in zip(self.qf1.parameters(), self.qf1_target.parameters()):
+            target_param.data.copy_(self.tau * param.data + (1 - self.tau) * target_param.data)
+        for param, target_param in zip(self.qf2.parameters(), self.qf2_target.parameters()):
+            target_param.data.copy_(self.tau * param.data + (1 - self.tau) * target_param.data)
+
+
+# ----------------------------------------------------------------------------- measurement
+
+
+def random_data(n: int, seed: int = 0) -> dict[str, torch.Tensor]:
+    g = torch.Generator().manual_seed(seed)
+    return {"obs": torch.randn(n, OBS_DIM, generator=g), "act": torch.rand(n, ACT_DIM, generator=g) * 2 - 1,
+            "rew": torch.randn(n, generator=g), "next_obs": torch.randn(n, OBS_DIM, generator=g),
+            "terminated": (torch.rand(n, generator=g) < 0.01).float()}
+
+
+def make_project_sac(data: dict[str, torch.Tensor], compile: bool) -> SAC:
+    agent = SAC(OBS_DIM, ACT_DIM, SACConfig(hidden_sizes=(HIDDEN, HIDDEN), batch_size=BATCH, compile=compile,
+                                            device="cpu"), seed=0)
+    n = data["obs"].shape[0]
+    for k in ("obs", "act", "rew", "next_obs", "terminated"):
+        getattr(agent.buffer, k)[:n] = data[k]
+    agent.buffer.size = agent.buffer.ptr = n
+    return agent
+
+
+def timed(fn, n: int) -> float:
+    """Updates per second of ``n`` calls of ``fn``."""
+    t = time.perf_counter()
+    for _ in range(n):
+        fn()
+    return n / (time.perf_counter() - t)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--json", action="store_true", help="print JSON only")
+    p.add_argument("--rounds", type=int, default=7, help="alternating measurement rounds")
+    p.add_argument("--updates", type=int, default=100, help="updates per round and contender")
+    p.add_argument("--threads", type=int, default=os.cpu_count(), help="torch.set_num_threads")
+    p.add_argument("--eager", action="store_true", help="also measure the project's update with compile=False")
+    args = p.parse_args()
+    torch.set_num_threads(args.threads)
+
+    data = random_data(10_000)
+    baseline = BaselineSAC(data)
+    contenders = {"baseline": baseline.update}
+    t = time.perf_counter()
+    project = make_project_sac(data, compile=True)
+    project.update()
+    compile_seconds = time.perf_counter() - t
+    contenders["compiled"] = project.update
+    if args.eager:
+        eager = make_project_sac(data, compile=False)
+        contenders["eager"] = eager.update
+    for fn in contenders.values():  # warm-up
+        timed(fn, 20)
+
+    rates: dict[str, list[float]] = {k: [] for k in contenders}
+    for _ in range(args.rounds):
+        for name, fn in contenders.items():
+            rates[name].append(timed(fn, args.updates))
+    med = {k: statistics.median(v) for k, v in rates.items()}
+
+    def variant(name: str, label: str, extra: dict) -> dict:
+        return {"variant": label, "baseline_updates_per_s": med["baseline"], "updates_per_s": med[name],
+                "members": 1, "dtype": "float32", "ratio": med[name] / med["baseline"], "threads": args.threads,
+                "rounds": args.rounds, "updates_per_round": args.updates, **extra}
+
+    out: dict | list = variant("compiled", "compiled", {"compile_seconds": compile_seconds})
+    if args.eager:
+        out = [out, variant("eager", "eager (compile=False)", {})]
+    if args.json:
+        print(json.dumps(out))
+    else:
+        for o in out if isinstance(out, list) else [out]:
+            print(f"{o['variant']:>22}: {o['updates_per_s']:7.1f} updates/s, baseline "
+                  f"{o['baseline_updates_per_s']:7.1f}, ratio {o['ratio']:.2f}")
+        print(f"compile time {compile_seconds:.1f} s; per-round rates: {json.dumps(rates)}")
+
+
+if __name__ == "__main__":
+    main()
