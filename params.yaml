@@ -5,6 +5,7 @@
 
 seed: 0            # master seed: every stage derives its generators from it
 device: auto       # auto | cpu | cuda   (auto = cuda when a GPU is visible)
+compile: true      # torch.compile the SAC update (faster; the same numbers as eager up to float rounding)
 
 pretrain:          # DIAYN on the source env hc (paper Sec. 3, Eq. 1-2)
   n_skills: 6            # |Z|, primitive skills (paper: 6)
@@ -28,11 +29,12 @@ pretrain:          # DIAYN on the source env hc (paper Sec. 3, Eq. 1-2)
 collect:           # Eq. 3-4: key states S~ and primitive actions A_z
   L: 5                   # trajectories per skill
   T: 250                 # steps per trajectory (paper: 250; Fig. 6 also 150)
-  K: 10                  # actions sampled per (skill, state)
+  K: 100                 # actions sampled per (skill, state): mu, sigma of Eq. 8 are K-sample estimates
   sampling: skills       # skills = the paper's key subset; random = Fig. 6 ablation (uniform-random policy)
 
 ica:               # Eq. 5-7: PCA spectrum (Fig. 1), |Z^| and FastICA
-  n_components: auto     # |Z^|: an integer in [1, n_skills], or auto = fewest reaching `variance`
+  n_components: 3        # |Z^| (the paper's 3); auto = the fewest components reaching `variance`
+                         # (our DIAYN skills are less correlated than the paper's: auto picks 6, see README)
   variance: 0.98         # share of variance that `auto` must keep (paper: 98% -> 3 of 6)
   fun: logcosh           # logcosh | exp | cube | sigmoid (the paper's g, with its correct derivative)
   max_iter: 1000
@@ -40,7 +42,7 @@ ica:               # Eq. 5-7: PCA spectrum (Fig. 1), |Z^| and FastICA
 
 distill:           # Eq. 8-9: independent-skill network by Gaussian KL
   hidden_sizes: [256, 256]
-  epochs: 150
+  epochs: 100
   batch_size: 256
   lr: 0.001
   val_fraction: 0.1      # share of S~ held out for the validation curve (Fig. 6)
@@ -49,7 +51,7 @@ transfer:          # Sec. 5-6: IST, PST, PSS and SAC on the target envs (Table 1
   env: hch               # hch | hca | hcu | all   (each family has three Table 1 levels, below)
   methods: [ist, pst, pss, sac]
   seeds: [0]             # one training run per seed and level (paper: several)
-  episodes: 60           # training episodes per run (paper: 1000)
+  episodes: 40           # training episodes per run (paper: 1000)
   eval_episodes: 5       # deterministic episodes of the final policy (beyond the paper)
   max_steps: 500         # episode cap (the authors' code: 500; 1000 for PSS)
   hidden_sizes: [256, 256]

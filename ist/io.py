@@ -77,3 +77,8 @@ def load_npz(path: str | os.PathLike) -> dict:
 
     with np.load(path, allow_pickle=False) as z:
         return {k: z[k] for k in z.files}
+
+
+def write_text(path: str | os.PathLike, text: str) -> Path:
+    """Write a text file atomically."""
+    return _atomic(path, lambda f: f.write(text))

@@ -111,6 +111,7 @@ FAMILIES = ("hch", "hca", "hcu")
 SCHEMA: dict[str, Any] = {
     "seed": _int(0),
     "device": _choice("auto", "cpu", "cuda"),
+    "compile": _bool,
     "pretrain": {
         "n_skills": _int(2),
         "steps": _int(1),
@@ -133,7 +134,7 @@ SCHEMA: dict[str, Any] = {
     "collect": {
         "L": _int(1),
         "T": _int(1),
-        "K": _int(2),
+        "K": _int(4),  # > 3: the KL noise floor of K-sample targets is finite only then
         "sampling": _choice("skills", "random"),
     },
     "ica": {

@@ -41,3 +41,35 @@ def run_stage(main, *args) -> None:
     except ParamError as e:
         print(f"error: {e}", file=sys.stderr)
         sys.exit(2)
+
+
+class output_dir:
+    """Write a stage's output directory beside it, then swap it in whole on success.
+
+    The dvc.yaml outs are ``persist: true`` (DVC leaves them in place), so a stage that fails, on
+    a bad parameter or half way through, leaves the previous complete output as it was.
+    """
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+        self.tmp = self.path.with_name(f".{self.path.name}.partial")
+
+    def __enter__(self) -> Path:
+        import shutil
+
+        shutil.rmtree(self.tmp, ignore_errors=True)
+        self.tmp.mkdir(parents=True)
+        return self.tmp
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        import shutil
+
+        if exc_type is not None:
+            shutil.rmtree(self.tmp, ignore_errors=True)
+            return
+        old = self.path.with_name(f".{self.path.name}.old")
+        shutil.rmtree(old, ignore_errors=True)
+        if self.path.exists():
+            self.path.rename(old)
+        self.tmp.rename(self.path)
+        shutil.rmtree(old, ignore_errors=True)

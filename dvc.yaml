@@ -1,0 +1,153 @@
+# The IST pipeline (paper Fig. 2-4). Each stage is one script in stages/ that lists itself in deps.
+# `dvc repro` runs it all; `dvc exp run -S transfer.env=hcu` reruns only transfer and tables.
+stages:
+  pretrain_diayn:
+    cmd: python stages/pretrain_diayn.py
+    deps:
+      - stages/pretrain_diayn.py
+      - ist/sac.py
+      - ist/diayn.py
+      - ist/envs.py
+    params:
+      - seed
+      - device
+      - compile
+      - pretrain
+    outs:
+      - data/diayn:
+          persist: true
+      - reports/figures/skills:
+          cache: false
+          persist: true
+      - reports/figures/skills.png:
+          cache: false
+    metrics:
+      - reports/diayn.json:
+          cache: false
+    plots:
+      - reports/plots/diayn.tsv:
+          cache: false
+
+  collect_states_actions:
+    cmd: python stages/collect_states_actions.py
+    deps:
+      - stages/collect_states_actions.py
+      - ist/collect.py
+      - data/diayn
+    params:
+      - seed
+      - device
+      - collect
+    outs:
+      - data/collect:
+          persist: true
+    metrics:
+      - reports/collect.json:
+          cache: false
+
+  pca_fastica:
+    cmd: python stages/pca_fastica.py
+    deps:
+      - stages/pca_fastica.py
+      - ist/ica.py
+      - data/collect
+    params:
+      - seed
+      - ica
+      - pretrain.n_skills
+    outs:
+      - data/ica:
+          persist: true
+      - reports/figures/pca_spectrum.png:
+          cache: false
+    metrics:
+      - reports/ica.json:
+          cache: false
+
+  distill_skills:
+    cmd: python stages/distill_skills.py
+    deps:
+      - stages/distill_skills.py
+      - ist/distill.py
+      - data/collect
+      - data/ica
+    params:
+      - seed
+      - distill
+    outs:
+      - data/skills:
+          persist: true
+      - reports/figures/distill_loss.png:
+          cache: false
+    metrics:
+      - reports/distill.json:
+          cache: false
+    plots:
+      - reports/plots/distill.tsv:
+          cache: false
+
+  transfer:
+    matrix:
+      method: ${transfer.methods}
+    cmd: python stages/transfer.py ${item.method}
+    deps:
+      - stages/transfer.py
+      - ist/transfer.py
+      - ist/sac.py
+      - ist/envs.py
+      - data/diayn
+      - data/skills
+    params:
+      - seed
+      - device
+      - compile
+      - transfer
+      - envs
+    outs:
+      - data/transfer/${item.method}:
+          persist: true
+
+  tables:
+    cmd: python stages/tables.py
+    deps:
+      - stages/tables.py
+      - ist/report.py
+      - ist/render.py
+      - data/transfer
+    params:
+      - transfer
+      - envs
+    outs:
+      - reports/table.md:
+          cache: false
+      - reports/table.csv:
+          cache: false
+      - reports/figures/transfer:
+          cache: false
+          persist: true
+      - reports/figures/envs.png:
+          cache: false
+      - reports/plots/transfer:
+          cache: false
+          persist: true
+    metrics:
+      - reports/metrics.json:
+          cache: false
+
+plots:
+  - diayn_training:
+      template: linear
+      x: episode
+      y:
+        reports/plots/diayn.tsv: [return, disc_accuracy]
+      title: DIAYN training (return per episode, running discriminator accuracy)
+  - distill_loss:
+      x: epoch
+      y:
+        reports/plots/distill.tsv: [train_kl, val_kl]
+      title: Distillation loss (Fig. 6)
+      y_label: KL
+  - reports/plots/transfer:
+      x: episode
+      y: [ist, pst, pss, sac]
+      title: Return per training episode (Fig. 7)

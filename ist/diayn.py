@@ -1,0 +1,287 @@
+"""DIAYN skill discovery (Eysenbach et al. 2018; the paper's Sec. 3.2, Eq. 2) on top of ist.sac.
+
+The skill policy pi(a|s,z) is a plain SAC agent whose observation is the source observation
+followed by the one-hot skill z (drawn once per episode by :class:`SkillEnv`). A discriminator
+q(z|s') sees the source observation of the next state. Rewards are computed when a batch is
+sampled, with the current discriminator (the replay buffer keeps the env's reward, which is
+ignored), as in the original DIAYN:
+
+    r = log q(z | s') - log p(z),   p(z) uniform = 1/|Z|
+
+so a perfect discriminator pays log |Z| per step and a uniform one pays 0. SAC's entropy
+term (Eq. 1) is the fixed scale ``alpha``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import gymnasium as gym
+import numpy as np
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+from ist.envs import SOURCE_OBS_DIM
+from ist.sac import SAC, Batch
+
+
+def mlp(inp: int, out: int, hidden: tuple[int, ...] | list[int]) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    for h in hidden:
+        layers += [nn.Linear(inp, h), nn.ReLU()]
+        inp = h
+    layers.append(nn.Linear(inp, out))
+    return nn.Sequential(*layers)
+
+
+def diayn_reward(logits: torch.Tensor, skills: torch.Tensor) -> torch.Tensor:
+    """Eq. 2: log q(z|s') - log p(z) with a uniform prior, from discriminator logits (B, |Z|)."""
+    n_skills = logits.shape[-1]
+    log_q = F.log_softmax(logits, dim=-1).gather(-1, skills.unsqueeze(-1)).squeeze(-1)
+    return log_q + math.log(n_skills)
+
+
+class SkillEnv(gym.Wrapper):
+    """Appends the one-hot skill to the observation; the skill is drawn uniformly at each reset.
+
+    ``skill`` may be fixed (evaluation, collection); otherwise it is drawn from a generator seeded
+    by the reset seed, so a resumed DIAYN run draws the same skills as an unbroken one.
+    """
+
+    def __init__(self, env: gym.Env, n_skills: int, skill: int | None = None):
+        super().__init__(env)
+        self.n_skills = n_skills
+        self.fixed_skill = skill
+        self.skill = 0 if skill is None else skill
+        self._rng = np.random.default_rng(0)
+        low = np.concatenate([env.observation_space.low, np.zeros(n_skills)])
+        high = np.concatenate([env.observation_space.high, np.ones(n_skills)])
+        self.observation_space = gym.spaces.Box(low, high, dtype=np.float64)
+
+    def _obs(self, obs: np.ndarray) -> np.ndarray:
+        onehot = np.zeros(self.n_skills)
+        onehot[self.skill] = 1.0
+        return np.concatenate([obs, onehot])
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        self.skill = int(self._rng.integers(self.n_skills)) if self.fixed_skill is None else self.fixed_skill
+        obs, info = self.env.reset(seed=seed, options=options)
+        info["skill"] = self.skill
+        return self._obs(obs), info
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        info["skill"] = self.skill
+        return self._obs(obs), reward, terminated, truncated, info
+
+
+class Discriminator(nn.Module):
+    """q(z | s'): logits over skills from the source observation (which already lacks torso x)."""
+
+    def __init__(self, n_skills: int, hidden_sizes: tuple[int, ...] | list[int] = (256, 256), obs_dim: int = SOURCE_OBS_DIM):
+        super().__init__()
+        self.config = {"n_skills": n_skills, "hidden_sizes": list(hidden_sizes), "obs_dim": obs_dim}
+        self.net = mlp(obs_dim, n_skills, hidden_sizes)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.net(obs[..., : self.config["obs_dim"]])
+
+
+@dataclass
+class DIAYNRelabel:
+    """The ``relabel`` hook of :func:`ist.sac.train`: trains q(z|s') on the batch, returns DIAYN rewards.
+
+    Also an ``extra_state`` object, so the discriminator and its optimizer are checkpointed with
+    the agent. ``accuracy`` is a running (EMA) training accuracy kept on the device (no sync).
+    """
+
+    disc: Discriminator
+    lr: float = 3e-4
+
+    def __post_init__(self):
+        self.opt = torch.optim.Adam(self.disc.parameters(), lr=self.lr)
+        self.n_skills = self.disc.config["n_skills"]
+        self.accuracy = torch.zeros((), device=next(self.disc.parameters()).device)
+
+    def skills_of(self, obs: torch.Tensor) -> torch.Tensor:
+        return obs[:, -self.n_skills:].argmax(dim=-1)
+
+    def __call__(self, batch: Batch) -> Batch:
+        z = self.skills_of(batch.obs)
+        logits = self.disc(batch.next_obs)
+        loss = F.cross_entropy(logits, z)
+        self.opt.zero_grad(set_to_none=True)
+        loss.backward()
+        self.opt.step()
+        with torch.no_grad():
+            acc = (logits.argmax(-1) == z).float().mean()
+            self.accuracy.mul_(0.99).add_(0.01 * acc)
+            reward = diayn_reward(logits.detach(), z)
+        return batch._replace(rew=reward)
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"disc": self.disc.state_dict(), "opt": self.opt.state_dict(), "accuracy": self.accuracy}
+
+    def load_state_dict(self, d: dict[str, Any]) -> None:
+        self.disc.load_state_dict(d["disc"])
+        self.opt.load_state_dict(d["opt"])
+        self.accuracy.copy_(d["accuracy"])
+
+
+def skill_policy(agent: SAC, n_skills: int) -> Callable[..., torch.Tensor]:
+    """pi(a|s,z) as the callable that ist.collect expects: (obs (B,17), skill, deterministic) -> (B,6)."""
+
+    def policy(obs: torch.Tensor, skill: int, deterministic: bool = False) -> torch.Tensor:
+        obs = np.asarray(obs, dtype=np.float32)
+        onehot = np.zeros((obs.shape[0], n_skills), dtype=np.float32)
+        onehot[:, skill] = 1.0
+        act = agent.act(np.concatenate([obs, onehot], axis=1), deterministic=deterministic)
+        return torch.as_tensor(np.asarray(act, dtype=np.float32))
+
+    return policy
+
+
+def rollout(env: gym.Env, act: Callable[[np.ndarray], np.ndarray], seed: int) -> dict[str, np.ndarray]:
+    """One episode; returns source observations of the visited next states, torso x and z, velocities."""
+    obs, _ = env.reset(seed=seed)
+    data = env.unwrapped.data
+    next_obs, xs, zs, vel = [], [float(data.qpos[0])], [float(data.qpos[1])], []
+    done = False
+    while not done:
+        obs, _, terminated, truncated, info = env.step(act(obs))
+        done = terminated or truncated
+        next_obs.append(obs[:SOURCE_OBS_DIM])
+        xs.append(float(data.qpos[0]))
+        zs.append(float(data.qpos[1]))
+        vel.append(float(info.get("x_velocity", 0.0)))
+    return {"next_obs": np.asarray(next_obs), "x": np.asarray(xs), "z": np.asarray(zs), "x_velocity": np.asarray(vel)}
+
+
+@torch.no_grad()
+def evaluate_skills(
+    make_env: Callable[[], gym.Env], agent: SAC, disc: Discriminator, n_skills: int, episodes: int,
+    seed: int, deterministic: bool = True,
+) -> dict[str, Any]:
+    """Fresh rollouts of every skill: discriminator accuracy over their states, per-skill velocity.
+
+    Returns ``accuracy`` (share of visited states whose argmax q(z|s) is the skill that visited
+    them), ``per_skill`` rows (accuracy, mean forward velocity, final torso x) and ``traces``
+    (torso x and height of each skill's first episode, for the skills figure).
+    """
+    correct = total = 0
+    per_skill, traces = [], []
+    device = next(disc.parameters()).device
+    for z in range(n_skills):
+        env = SkillEnv(make_env(), n_skills, skill=z)
+        accs, vels, final_x = [], [], []
+        for ep in range(episodes):
+            r = rollout(env, lambda o: agent.act(o, deterministic=deterministic), seed=seed + 1000 * z + ep)
+            pred = disc(torch.as_tensor(r["next_obs"], dtype=torch.float32, device=device)).argmax(-1).cpu().numpy()
+            correct += int((pred == z).sum())
+            total += len(pred)
+            accs.append(float((pred == z).mean()))
+            vels.append(float(r["x_velocity"].mean()))
+            final_x.append(float(r["x"][-1] - r["x"][0]))
+            if ep == 0:
+                traces.append({"skill": z, "x": r["x"], "z": r["z"]})
+        env.close()
+        per_skill.append({"skill": z, "accuracy": float(np.mean(accs)), "velocity": float(np.mean(vels)),
+                          "distance": float(np.mean(final_x))})
+    return {"accuracy": correct / max(total, 1), "per_skill": per_skill, "traces": traces}
+
+
+def sac_config(pre: dict, device: str, compile: bool = True):
+    """The SAC hyperparameters of DIAYN, from the ``pretrain`` params group."""
+    from ist.sac import SACConfig
+
+    return SACConfig(
+        hidden_sizes=tuple(pre["hidden_sizes"]), policy_lr=pre["policy_lr"], q_lr=pre["q_lr"],
+        gamma=pre["gamma"], tau=pre["tau"], batch_size=pre["batch_size"], buffer_size=pre["buffer_size"],
+        learning_starts=pre["learning_starts"], alpha=pre["alpha"], device=device, compile=compile,
+    )
+
+
+def make_source_env(episode_steps: int) -> gym.Env:
+    from ist.envs import make
+
+    return make("hc", max_steps=episode_steps)
+
+
+def train_diayn(pre: dict, *, seed: int, device: str = "auto", compile: bool = True, checkpoint_path=None,
+                progress: bool = True):
+    """Train |Z| = ``pre['n_skills']`` DIAYN skills on ``hc``; returns (agent, relabel, episode log).
+
+    The episode log rows carry the SAC episode fields plus the running discriminator accuracy
+    and DIAYN reward at the episode's end. Resumes from ``checkpoint_path`` when it exists.
+    """
+    from ist.sac import train
+
+    n = pre["n_skills"]
+    env = SkillEnv(make_source_env(pre["episode_steps"]), n)
+    agent = SAC(SOURCE_OBS_DIM + n, env.action_space.shape[0], sac_config(pre, device, compile), seed=seed)
+    torch.manual_seed(seed)  # the discriminator's initial weights
+    relabel = DIAYNRelabel(Discriminator(n, pre["disc_hidden_sizes"]).to(agent.device), lr=pre["disc_lr"])
+
+    def on_episode_end(episodes: list[dict]) -> bool:
+        episodes[-1]["disc_accuracy"] = float(relabel.accuracy)
+        return False
+
+    result = train(
+        env, agent, pre["steps"], seed=seed, relabel=relabel, extra_state={"diayn": relabel},
+        checkpoint_path=checkpoint_path, checkpoint_every=pre["checkpoint_every"], episode_info_keys=("skill",),
+        progress="pretrain_diayn" if progress else None,
+        postfix=lambda: {"disc_acc": f"{float(relabel.accuracy):.2f}"}, stop=on_episode_end,
+    )
+    env.close()
+    return agent, relabel, result
+
+
+def save_skills(path, agent: SAC, relabel: DIAYNRelabel, pre: dict) -> None:
+    """data/diayn/: the skill policy's actor and the discriminator, rebuildable without the params."""
+    from ist.io import save_torch
+
+    n = pre["n_skills"]
+    save_torch(path / "policy.pt", {"actor": agent.actor.state_dict(), "n_skills": n,
+                                    "hidden_sizes": list(pre["hidden_sizes"]),
+                                    "obs_dim": SOURCE_OBS_DIM + n, "act_dim": agent.act_dim})
+    save_torch(path / "discriminator.pt", {"state": relabel.disc.state_dict(), "config": relabel.disc.config})
+
+
+def load_skills(path, *, seed: int = 0, device: str = "auto") -> tuple[SAC, int]:
+    """Rebuild the DIAYN skill policy pi(a|s,z) from data/diayn/policy.pt: (agent, n_skills)."""
+    from ist.io import load_torch
+    from ist.sac import SACConfig
+
+    d = load_torch(path / "policy.pt")
+    cfg = SACConfig(hidden_sizes=tuple(d["hidden_sizes"]), buffer_size=1, compile=False, device=device)
+    agent = SAC(d["obs_dim"], d["act_dim"], cfg, seed=seed)
+    agent.actor.load_state_dict(d["actor"])
+    return agent, int(d["n_skills"])
+
+
+def load_discriminator(path, device: str = "cpu") -> Discriminator:
+    from ist.io import load_torch
+
+    d = load_torch(path / "discriminator.pt")
+    disc = Discriminator(**d["config"])
+    disc.load_state_dict(d["state"])
+    return disc.to(device)
+
+
+def render_skill_gifs(agent: SAC, pre: dict, out_dir, steps: int = 150, every: int = 2) -> list:
+    steps = min(steps, pre["episode_steps"])
+    """One offscreen-rendered GIF per skill (deterministic actions), into ``out_dir/skill_<z>.gif``."""
+    from ist.envs import make
+    from ist.render import render_frames, save_gif
+
+    paths = []
+    for z in range(pre["n_skills"]):
+        env = SkillEnv(make("hc", max_steps=steps, render_mode="rgb_array", width=320, height=240), pre["n_skills"], skill=z)
+        frames = render_frames(env, policy=lambda o: agent.act(o, deterministic=True), steps=steps, every=every)
+        paths.append(save_gif(frames, out_dir / f"skill_{z}.gif", fps=int(20 / every)))
+    return paths

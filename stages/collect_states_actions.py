@@ -1,0 +1,28 @@
+"""Stage collect_states_actions: key states S~ (Eq. 3) and primitive actions A_z (Eq. 4).
+
+Output: data/collect/data.npz with states (|S~|, 17), skill_ids (|S~|,) and
+actions (|Z|, K, |S~|, n); reports/collect.json.
+"""
+
+from ist import collect, diayn, pipeline
+from ist.io import save_npz, write_json
+from ist.params import load
+
+
+def main() -> None:
+    params = load()
+    c, seed = params["collect"], params["seed"]
+    agent, n_skills = diayn.load_skills(pipeline.require("data/diayn", "pretrain_diayn"), seed=seed, device=params["device"])
+    policy = diayn.skill_policy(agent, n_skills)
+    states, skill_ids = collect.collect_states(lambda: diayn.make_source_env(c["T"]), policy, n_skills, c["L"], c["T"],
+                                               seed=seed, sampling=c["sampling"])
+    actions = collect.collect_actions(states, policy, n_skills, c["K"])
+    with pipeline.output_dir("data/collect") as out:
+        save_npz(out / "data.npz", states=states, skill_ids=skill_ids, actions=actions)
+    write_json("reports/collect.json", {"n_states": int(states.shape[0]), "n_skills": n_skills,
+                                        "action_std": float(actions.std())})
+    print(f"collect_states_actions: {states.shape[0]} states, actions {tuple(actions.shape)}")
+
+
+if __name__ == "__main__":
+    pipeline.run_stage(main)

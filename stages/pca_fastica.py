@@ -1,0 +1,41 @@
+"""Stage pca_fastica: the PCA spectrum of the primitive actions (Fig. 1), |Z^|, and FastICA (Eq. 5-7).
+
+Output: data/ica/ica.npz (W_P, W_I, W, mean, mixing, eigenvalues, independent actions
+A_hat of shape (|Z^|, K, |S~|, n)); reports/ica.json; reports/figures/pca_spectrum.png.
+"""
+
+from ist import collect, ica, pipeline, report
+from ist.io import load_npz, save_npz, write_json
+from ist.params import ParamError, load
+
+
+def main() -> None:
+    params = load()
+    p, seed = params["ica"], params["seed"]
+    data = load_npz(pipeline.require("data/collect/data.npz", "collect_states_actions"))
+    actions = data["actions"]
+    n_skills, K, N, n = actions.shape
+    A = collect.flatten_all(actions).astype(float)
+    spectrum = ica.pca_spectrum(A)
+    try:
+        k = ica.choose_n_components(spectrum["shares"], p["n_components"], p["variance"])
+    except ValueError as e:
+        raise ParamError(str(e)) from None
+    res = ica.fit_ica(A, k, fun=p["fun"], seed=seed, max_iter=p["max_iter"], tol=p["tol"])
+    A_hat = collect.unflatten_all(res.S_hat, K, N, n).astype("float32")
+    with pipeline.output_dir("data/ica") as out:
+        save_npz(out / "ica.npz", W_P=res.W_P, W_I=res.W_I, W=res.W, mean=res.mean, mixing=res.mixing,
+                 eigenvalues=spectrum["eigenvalues"], A_hat=A_hat)
+    metrics = {"n_components": k, "variance_kept": ica.variance_kept(spectrum["shares"], k),
+               "reconstruction_error": ica.reconstruction_error(A, res), "n_iter": res.n_iter}
+    for i, (ev, share) in enumerate(zip(spectrum["eigenvalues"], spectrum["shares"]), start=1):
+        metrics[f"eigenvalue_{i}"] = float(ev)
+        metrics[f"share_{i}"] = float(share)
+    write_json("reports/ica.json", metrics)
+    report.plot_pca_spectrum(spectrum["shares"], "reports/figures/pca_spectrum.png", n_components=k)
+    shares = ", ".join(f"{100 * s:.2f}%" for s in spectrum["shares"])
+    print(f"pca_fastica: shares {shares}; |Z^| = {k}, keeps {100 * metrics['variance_kept']:.2f}%")
+
+
+if __name__ == "__main__":
+    pipeline.run_stage(main)

@@ -1,0 +1,79 @@
+"""Stage tables: Table 1 (reports/table.md, table.csv), reports/metrics.json, Fig. 7 and Fig. 8.
+
+Reads data/transfer/<method>/ of every method in transfer.methods; draws
+reports/figures/transfer/transfer_<family>.png (returns per episode), one GIF and frame strip of
+the final IST policy per level, the per-level TSV plots for `dvc plots`, and
+reports/figures/envs.png (one frame of each target env at each Table 1 level).
+"""
+
+from pathlib import Path
+
+import numpy as np
+
+from ist import pipeline, report, transfer
+from ist.io import read_json, read_tsv, write_json, write_text, write_tsv
+from ist.params import families, level_name, load, target_levels
+
+
+
+def main() -> None:
+    params = load()
+    tp = params["transfer"]
+    methods = tp["methods"]
+    levels = [(fam, geom, level_name(fam, geom)) for fam, geom in target_levels(params)]
+    runs = []
+    for m in methods:
+        runs += read_json(pipeline.require(f"data/transfer/{m}/summary.json", f"transfer@{m}"))["runs"]
+    wanted = {lvl for _, _, lvl in levels}
+    runs = [r for r in runs if r["level"] in wanted]
+
+    labels = {lvl: report.level_label(geom) for _, geom, lvl in levels}
+    df = report.success_table(runs, methods, [(fam, lvl) for fam, _, lvl in levels], labels)
+    write_text("reports/table.md",
+        f"Success rate within {tp['episodes']} training episodes (seeds: {tp['seeds']}); '—' = never succeeded.\n\n"
+        + report.table_markdown(df))
+    write_text("reports/table.csv", df.to_csv())
+    write_json("reports/metrics.json", report.flat_metrics(runs))
+
+    with pipeline.output_dir("reports/figures/transfer") as fig, pipeline.output_dir("reports/plots/transfer") as plots:
+        draw(params, runs, levels, labels, fig, plots)
+    from ist.render import env_gallery
+
+    env_gallery({fam: params["envs"][fam]["levels"] for fam in ("hch", "hca", "hcu")}, "reports/figures/envs.png")
+    print(report.table_markdown(df))
+
+
+def draw(params: dict, runs: list[dict], levels: list[tuple], labels: dict, fig: Path, plots: Path) -> None:
+    """Fig. 7 (returns per episode), the per-level TSVs for `dvc plots`, Fig. 8 (IST GIFs)."""
+    tp = params["transfer"]
+    methods = tp["methods"]
+    returns = {m: {} for m in methods}
+    for r in runs:
+        rows = read_tsv(f"data/transfer/{r['method']}/{r['level']}/seed{r['seed']}/episodes.tsv")
+        returns[r["method"]].setdefault(r["level"], []).append(np.array([float(x["return"]) for x in rows]))
+    for fam in families(params):
+        fam_levels = [lvl for f, _, lvl in levels if f == fam]
+        report.plot_transfer({m: {labels[lvl]: v for lvl, v in per.items()} for m, per in returns.items()},
+                             [labels[lvl] for lvl in fam_levels], fig / f"transfer_{fam}.png",
+                             title=f"{report.FAMILY_LABELS[fam]}: return per training episode")
+    for _, _, lvl in levels:
+        n = min(len(v) for per in returns.values() for v in per[lvl])
+        rows = [{"episode": i + 1, **{m: float(np.mean([v[i] for v in returns[m][lvl]])) for m in methods}}
+                for i in range(n)]
+        write_tsv(plots / f"{lvl}.tsv", rows, ["episode", *methods])
+
+    if tp["gifs"] and "ist" in methods:
+        from ist.render import render_frames, save_gif, save_strip
+
+        for fam, geom, lvl in levels:
+            agent, meta = transfer.load_policy(f"data/transfer/ist/{lvl}/seed{tp['seeds'][0]}/policy.pt")
+            env = transfer.make_method_env("ist", fam, geom, tp["max_steps"], skills_dir="data/skills",
+                                           render_mode="rgb_array", width=320, height=240)
+            env.skills.deterministic = True
+            frames = render_frames(env, policy=lambda o: agent.act(o, deterministic=True), steps=tp["max_steps"], every=4)
+            save_gif(frames, fig / f"ist_{lvl}.gif", fps=5)
+            save_strip(frames, fig / f"ist_{lvl}.png", n=6)
+
+
+if __name__ == "__main__":
+    pipeline.run_stage(main)

@@ -1,0 +1,133 @@
+"""End to end: the whole DVC pipeline at tiny size in a temporary git repo.
+
+`dvc repro` must produce Table 1 with all four methods and a finite success rate in every cell;
+`dvc exp run -S transfer.env=hcu` must rerun transfer and tables only, and `dvc metrics diff`
+must then show the changed metrics. Bad params must fail at once, naming the key.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+
+TINY = {
+    "compile": False,  # eager SAC: compiling costs more than these few hundred updates
+    "pretrain": {"n_skills": 3, "steps": 400, "episode_steps": 50, "hidden_sizes": [32, 32],
+                 "disc_hidden_sizes": [32], "batch_size": 32, "buffer_size": 1000, "learning_starts": 100,
+                 "eval_episodes": 1, "checkpoint_every": 200, "gifs": True},
+    "collect": {"L": 1, "T": 20, "K": 4},
+    "ica": {"n_components": "auto"},
+    "distill": {"hidden_sizes": [32], "epochs": 3, "batch_size": 32},
+    "transfer": {"episodes": 2, "eval_episodes": 1, "max_steps": 25, "hidden_sizes": [32, 32], "batch_size": 32,
+                 "buffer_size": 1000, "learning_starts": 20, "checkpoint_every": 1000},
+}
+
+
+def _env() -> dict:
+    env = dict(os.environ, DVC_NO_ANALYTICS="1", GIT_AUTHOR_NAME="t", GIT_AUTHOR_EMAIL="t@t",
+               GIT_COMMITTER_NAME="t", GIT_COMMITTER_EMAIL="t@t")
+    env["PATH"] = str(Path(sys.executable).parent) + os.pathsep + env.get("PATH", "")
+    return env
+
+
+def _run(cmd: list[str], cwd: Path, check: bool = True) -> subprocess.CompletedProcess:
+    p = subprocess.run(cmd, cwd=cwd, env=_env(), capture_output=True, text=True, timeout=900)
+    if check and p.returncode != 0:
+        raise AssertionError(f"{' '.join(cmd)} failed ({p.returncode}):\n{p.stdout[-4000:]}\n{p.stderr[-4000:]}")
+    return p
+
+
+def _tiny_params(src: Path) -> dict:
+    params = yaml.safe_load(src.read_text())
+    for group, values in TINY.items():
+        if isinstance(values, dict):
+            params[group].update(values)
+        else:
+            params[group] = values
+    return params
+
+
+@pytest.fixture(scope="module")
+def repo(tmp_path_factory) -> Path:
+    """A copy of the project's tracked files, as a fresh git repo with tiny params."""
+    dst = tmp_path_factory.mktemp("pipeline") / "repo"
+    files = subprocess.run(["git", "ls-files", "-co", "--exclude-standard"], cwd=ROOT, capture_output=True,
+                           text=True, check=True).stdout.split()
+    for f in files:
+        if f.startswith(("data/", "reports/")) or not (ROOT / f).is_file():
+            continue
+        (dst / f).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(ROOT / f, dst / f)
+    (dst / "params.yaml").write_text(yaml.safe_dump(_tiny_params(ROOT / "params.yaml"), sort_keys=False))
+    _run(["git", "init", "-q"], dst)
+    _run(["git", "add", "-A"], dst)
+    _run(["git", "commit", "-qm", "tiny pipeline"], dst)
+    return dst
+
+
+def test_repro_fills_table_then_exp_run_changes_metrics(repo: Path):
+    _run(["dvc", "repro"], repo)
+    table = (repo / "reports/table.md").read_text()
+    for label in ("IST", "PST", "PSS", "SAC"):
+        assert f"| {label} |" in table
+    metrics = json.loads((repo / "reports/metrics.json").read_text())
+    for m in ("ist", "pst", "pss", "sac"):
+        for level in ("hch_d2.2_h0.3", "hch_d3.2_h0.3", "hch_d3.2_h0.35"):
+            rate = metrics[f"{m}.{level}.success_rate"]
+            assert math.isfinite(rate) and 0.0 <= rate <= 1.0
+    # Every stage ran for real: the upstream metrics exist and make sense.
+    ica = json.loads((repo / "reports/ica.json").read_text())
+    assert 1 <= ica["n_components"] <= TINY["pretrain"]["n_skills"]
+    assert 0.98 <= ica["variance_kept"] <= 1.0 + 1e-9
+    assert (repo / "reports/figures/envs.png").stat().st_size > 10_000
+    assert len(list((repo / "reports/figures/skills").glob("skill_*.gif"))) == TINY["pretrain"]["n_skills"]
+    assert (repo / "reports/figures/transfer/ist_hch_d2.2_h0.3.gif").exists()
+
+    _run(["git", "add", "-A"], repo)
+    _run(["git", "commit", "-qm", "baseline run"], repo)
+    out = _run(["dvc", "exp", "run", "-S", "transfer.env=hcu"], repo).stdout
+    for upstream in ("pretrain_diayn", "collect_states_actions", "pca_fastica", "distill_skills"):
+        assert f"'{upstream}' didn't change" in out, out
+    assert "Running stage 'transfer@ist'" in out and "Running stage 'tables'" in out
+    diff = _run(["dvc", "metrics", "diff", "--json"], repo).stdout
+    changed = json.loads(diff)["reports/metrics.json"]
+    assert any(k.startswith("ist.hcu_h0.25") for k in changed), changed.keys()
+    assert any(k.startswith("sac.hch_d2.2_h0.3") for k in changed)  # gone in the new run: shown as changed
+
+
+def test_bad_param_fails_fast_naming_the_key_and_keeps_outputs(repo: Path, tmp_path: Path):
+    """Runs after the repro above: a typo in params.yaml fails at once and leaves every output."""
+    bad = tmp_path / "bad"
+    shutil.copytree(repo, bad)
+    before = {p: p.read_bytes() for p in (bad / "data").rglob("*") if p.is_file() and ".checkpoints" not in p.parts}
+    assert any("transfer" in p.parts for p in before)
+    params = yaml.safe_load((bad / "params.yaml").read_text())
+    params["transfer"]["seeds"] = [0, "one"]
+    (bad / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+    p = _run(["dvc", "repro"], bad, check=False)
+    assert p.returncode != 0
+    assert "error: transfer.seeds must be a non-empty list of non-negative integers" in p.stderr + p.stdout
+    after = {p: p.read_bytes() for p in before}
+    assert after == before
+
+
+def test_missing_upstream_names_the_stage_to_run(tmp_path: Path):
+    fresh = tmp_path / "fresh"
+    shutil.copytree(ROOT / "stages", fresh / "stages")
+    shutil.copy2(ROOT / "params.yaml", fresh / "params.yaml")
+    p = _run([sys.executable, "stages/transfer.py", "ist"], fresh, check=False)
+    assert p.returncode != 0 and "data/skills/skills.pt is missing" in p.stderr and "dvc repro distill_skills" in p.stderr
+    p = _run([sys.executable, "stages/transfer.py", "pss"], fresh, check=False)
+    assert "dvc repro pretrain_diayn" in p.stderr
+    p = _run([sys.executable, "stages/tables.py"], fresh, check=False)
+    assert "dvc repro transfer@ist" in p.stderr
