@@ -16,6 +16,9 @@ def _atomic(path: str | os.PathLike, write, mode: str = "w") -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600 files; outputs are for everyone to read
     try:
         with os.fdopen(fd, mode) as f:
             write(f)
