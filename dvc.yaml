@@ -139,8 +139,8 @@ plots:
       template: linear
       x: episode
       y:
-        reports/plots/diayn.tsv: [return, disc_accuracy]
-      title: DIAYN training (return per episode, running discriminator accuracy)
+        reports/plots/diayn.tsv: [return, disc_accuracy, entropy]
+      title: DIAYN training (return, running discriminator accuracy, policy entropy per episode)
   - distill_loss:
       x: epoch
       y:

@@ -195,6 +195,21 @@ def evaluate_skills(
     return {"accuracy": correct / max(total, 1), "per_skill": per_skill, "traces": traces}
 
 
+@torch.no_grad()
+def policy_entropy(agent: SAC, seed: int, n: int = 256) -> float:
+    """Monte-Carlo entropy -E[log pi(a|s)] of the policy on replayed states (nan before any data).
+
+    Draws from a generator of its own, so logging never shifts the agent's random stream.
+    """
+    if len(agent.buffer) == 0:
+        return float("nan")
+    g = torch.Generator(device=agent.device).manual_seed(seed)
+    obs = agent.buffer.sample(n, g).obs
+    noise = torch.randn((obs.shape[0], agent.act_dim), generator=g, device=agent.device)
+    _, log_prob = agent.actor.sample(obs, noise)
+    return float(-log_prob.mean())
+
+
 def sac_config(pre: dict, device: str, compile: bool = True):
     """The SAC hyperparameters of DIAYN, from the ``pretrain`` params group."""
     from ist.sac import SACConfig
@@ -229,6 +244,7 @@ def train_diayn(pre: dict, *, seed: int, device: str = "auto", compile: bool = T
 
     def on_episode_end(episodes: list[dict]) -> bool:
         episodes[-1]["disc_accuracy"] = float(relabel.accuracy)
+        episodes[-1]["entropy"] = policy_entropy(agent, seed=len(episodes))
         return False
 
     result = train(

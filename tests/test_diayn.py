@@ -57,3 +57,23 @@ def test_relabel_replaces_rewards_and_trains_discriminator_towards_separable_ski
     assert first < 0.5 * math.log(n)
     assert out.rew.mean().item() > 0.9 * math.log(n)  # near log|Z|: the skills are told apart
     assert not torch.any(out.rew == 123.0)
+
+
+def test_policy_entropy_matches_the_gaussian_entropy_when_tanh_is_linear():
+    """With tiny means and std the tanh is near the identity: entropy = sum 0.5 log(2 pi e s^2)."""
+    from ist.diayn import policy_entropy
+    from ist.sac import SAC, SACConfig
+
+    agent = SAC(4, 2, SACConfig(hidden_sizes=(8,), compile=False, buffer_size=10), seed=0)
+    with torch.no_grad():
+        for p in agent.actor.parameters():
+            p.zero_()
+        agent.actor.log_std.bias.fill_(-0.999)  # squashed log-std about -4.2: std ~ 0.016, tanh ~ identity
+    assert math.isnan(policy_entropy(agent, seed=0))
+    for _ in range(5):
+        agent.buffer.add(np.zeros(4), np.zeros(2), 0.0, np.zeros(4), False)
+    mean, log_std = agent.actor(torch.zeros(1, 4))
+    expected = float((0.5 * math.log(2 * math.pi * math.e) + log_std).sum())
+    # Monte-Carlo over 256 samples: standard error sqrt(2 * 0.5 / 256) ~ 0.06 nats.
+    assert policy_entropy(agent, seed=1) == pytest.approx(expected, abs=0.2)
+    assert policy_entropy(agent, seed=1) == policy_entropy(agent, seed=1)
