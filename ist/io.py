@@ -7,26 +7,37 @@ import json
 import os
 import tempfile
 from pathlib import Path
-from typing import Any, Iterable, Mapping
-
-import torch
+from typing import Any, Callable, Iterable, Mapping
 
 
-def _atomic(path: str | os.PathLike, write, mode: str = "w") -> Path:
+
+def atomic_path(path: str | os.PathLike, write: Callable[[str], None], suffix: str = ".tmp") -> Path:
+    """Call ``write(tmp)`` on a temporary path beside ``path``, then rename it into place.
+
+    ``suffix`` lets writers that pick a format from the file name (matplotlib, imageio) see it.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=suffix)
+    os.close(fd)
     umask = os.umask(0)
     os.umask(umask)
     os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600 files; outputs are for everyone to read
     try:
-        with os.fdopen(fd, mode) as f:
-            write(f)
+        write(tmp)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
     return path
+
+
+def _atomic(path: str | os.PathLike, write: Callable[[Any], Any], mode: str = "w") -> Path:
+    def to_path(tmp: str) -> None:
+        with open(tmp, mode) as f:
+            write(f)
+
+    return atomic_path(path, to_path)
 
 
 def write_json(path: str | os.PathLike, obj: Any) -> Path:
@@ -60,11 +71,15 @@ def read_tsv(path: str | os.PathLike) -> list[dict[str, str]]:
 
 def save_torch(path: str | os.PathLike, obj: Any) -> Path:
     """``torch.save`` through a temporary file and a rename."""
+    import torch
+
     return _atomic(path, lambda f: torch.save(obj, f), mode="wb")
 
 
-def load_torch(path: str | os.PathLike, map_location: str | torch.device = "cpu") -> Any:
+def load_torch(path: str | os.PathLike, map_location: Any = "cpu") -> Any:
     """Load a checkpoint written by :func:`save_torch` (tensors and plain containers only)."""
+    import torch
+
     return torch.load(path, map_location=map_location, weights_only=True)
 
 

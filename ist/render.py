@@ -18,12 +18,13 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
-import tempfile
 import warnings
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
+
+from ist.io import atomic_path
 
 __all__ = ["setup_gl", "check_rendering", "render_frames", "save_gif", "save_strip", "env_gallery"]
 
@@ -174,20 +175,6 @@ def render_frames(
     return frames
 
 
-def _atomic_image(path: str | os.PathLike, write: Callable[[str], None], suffix: str) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=suffix)
-    os.close(fd)
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
-
-
 def _check_frames(frames: Sequence[np.ndarray], who: str) -> np.ndarray:
     if len(frames) == 0:
         raise ValueError(f"{who}: frames must be a non-empty list of H x W x 3 arrays, got 0 frames")
@@ -204,7 +191,7 @@ def save_gif(frames: Sequence[np.ndarray], path: str | os.PathLike, fps: float =
     if fps <= 0:
         raise ValueError(f"save_gif: fps must be > 0, got {fps}")
     arr = _check_frames(frames, "save_gif")
-    return _atomic_image(path, lambda tmp: iio.imwrite(tmp, arr, extension=".gif",
+    return atomic_path(path, lambda tmp: iio.imwrite(tmp, arr, extension=".gif",
                                                        duration=1000.0 / fps, loop=0), ".gif")
 
 
@@ -217,7 +204,7 @@ def save_strip(frames: Sequence[np.ndarray], path: str | os.PathLike, n: int = 5
         raise ValueError(f"save_strip: n must be >= 1, got {n}")
     idx = np.unique(np.linspace(0, len(arr) - 1, num=min(n, len(arr))).round().astype(int))
     strip = np.concatenate(list(arr[idx]), axis=1)
-    return _atomic_image(path, lambda tmp: iio.imwrite(tmp, strip, extension=".png"), ".png")
+    return atomic_path(path, lambda tmp: iio.imwrite(tmp, strip, extension=".png"), ".png")
 
 
 def _side_camera(x_lo: float, x_hi: float, z_mid: float, fovy: float, aspect: float):
@@ -293,6 +280,6 @@ def env_gallery(levels: Mapping[str, Sequence[Mapping[str, float]]], path: str |
                 ax.set_title(f"{name}: {title}", fontsize=10)
     fig.tight_layout()
     try:
-        return _atomic_image(path, lambda tmp: fig.savefig(tmp, format="png", dpi=dpi), ".png")
+        return atomic_path(path, lambda tmp: fig.savefig(tmp, format="png", dpi=dpi), ".png")
     finally:
         plt.close(fig)

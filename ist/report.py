@@ -14,18 +14,17 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
+from ist.io import atomic_path  # noqa: E402
+
 METHOD_LABELS = {"ist": "IST", "pst": "PST", "pss": "PSS", "sac": "SAC"}
 FAMILY_LABELS = {"hch": "HCH", "hca": "HCA", "hcu": "HCU"}
 
 
 def _save(fig, path: str | Path) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
-    fig.savefig(tmp, dpi=110, bbox_inches="tight")
-    plt.close(fig)
-    tmp.replace(path)
-    return path
+    try:
+        return atomic_path(path, lambda tmp: fig.savefig(tmp, dpi=110, bbox_inches="tight"), suffix=Path(path).suffix)
+    finally:
+        plt.close(fig)
 
 
 def plot_skills(traces: Sequence[dict], path: str | Path, dt: float = 0.05) -> Path:
