@@ -141,6 +141,7 @@ plots:
       y:
         reports/plots/diayn.tsv: [return, disc_accuracy, entropy]
       title: DIAYN training (return, running discriminator accuracy, policy entropy per episode)
+      y_label: value
   - distill_loss:
       x: epoch
       y:
@@ -151,3 +152,4 @@ plots:
       x: episode
       y: [ist, pst, pss, sac]
       title: Return per training episode (Fig. 7)
+      y_label: return
