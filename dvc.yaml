@@ -69,6 +69,7 @@ stages:
     deps:
       - stages/distill_skills.py
       - ist/distill.py
+      - ist/report.py
       - data/collect
       - data/ica
     params:

@@ -56,12 +56,17 @@ def plot_pca_spectrum(shares: Sequence[float], path: str | Path, n_components: i
     return _save(fig, path)
 
 
-def plot_distill_loss(log: Sequence[dict], path: str | Path) -> Path:
-    """Fig. 6: training and validation KL of the independent-skill network, log scale."""
+def plot_distill_loss(log: Sequence[dict], path: str | Path, floor: float | None = None) -> Path:
+    """Fig. 6: training and validation KL of the independent-skill network, log scale.
+
+    ``floor``: the lowest expected validation KL of K-sample targets (ist.distill.kl_noise_floor).
+    """
     df = pd.DataFrame(log)
     fig, ax = plt.subplots(figsize=(6, 3.8))
     ax.semilogy(df["epoch"], df["train_kl"], color="black", label="train")
     ax.semilogy(df["epoch"], df["val_kl"], color="black", alpha=0.35, label="validation")
+    if floor is not None:
+        ax.axhline(floor, color="tab:red", ls="--", lw=1, label="noise floor of the K-sample targets")
     ax.set(xlabel="epoch", ylabel="KL(π̂θ ‖ N(μ, σ))", title="Distillation loss")
     ax.legend()
     return _save(fig, path)

@@ -27,7 +27,7 @@ def main() -> None:
         "val_kl": best["val_kl"], "train_kl": best["train_kl"], "best_epoch": best["epoch"], "val_kl_init": first["val_kl"],
         "val_kl_drop": first["val_kl"] / max(best["val_kl"], 1e-30),
         "val_kl_noise_floor": distill.kl_noise_floor(K, n), "n_skills": net.config["n_skills"]})
-    report.plot_distill_loss(log, "reports/figures/distill_loss.png")
+    report.plot_distill_loss(log, "reports/figures/distill_loss.png", floor=distill.kl_noise_floor(K, n))
     print(f"distill_skills: validation KL {first['val_kl']:.3g} -> {best['val_kl']:.3g} (epoch {best['epoch']}; "
           f"floor of {K}-sample targets {distill.kl_noise_floor(K, n):.3g})")
 
