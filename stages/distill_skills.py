@@ -23,13 +23,14 @@ def main() -> None:
     write_tsv("reports/plots/distill.tsv", log)
     first, best = log[0], min(log, key=lambda r: r["val_kl"])  # the returned net is the best-validation epoch
     K, n = A_hat.shape[1], A_hat.shape[3]
+    floor = distill.kl_noise_floor(K, n)  # the lowest held-out KL that K-sample targets allow
     write_json("reports/distill.json", {
         "val_kl": best["val_kl"], "train_kl": best["train_kl"], "best_epoch": best["epoch"], "val_kl_init": first["val_kl"],
         "val_kl_drop": first["val_kl"] / max(best["val_kl"], 1e-30),
-        "val_kl_noise_floor": distill.kl_noise_floor(K, n), "n_skills": net.config["n_skills"]})
-    report.plot_distill_loss(log, "reports/figures/distill_loss.png", floor=distill.kl_noise_floor(K, n))
+        "val_kl_noise_floor": floor, "n_skills": net.config["n_skills"]})
+    report.plot_distill_loss(log, "reports/figures/distill_loss.png", floor=floor)
     print(f"distill_skills: validation KL {first['val_kl']:.3g} -> {best['val_kl']:.3g} (epoch {best['epoch']}; "
-          f"floor of {K}-sample targets {distill.kl_noise_floor(K, n):.3g})")
+          f"floor of {K}-sample targets {floor:.3g})")
 
 
 if __name__ == "__main__":

@@ -12,8 +12,7 @@ import numpy as np
 
 from ist import pipeline, report, transfer
 from ist.io import read_json, read_tsv, write_json, write_text, write_tsv
-from ist.params import families, level_name, load, target_levels
-
+from ist.params import FAMILIES, families, level_name, load, target_levels
 
 
 def main() -> None:
@@ -39,7 +38,7 @@ def main() -> None:
         draw(params, runs, levels, labels, fig, plots)
     from ist.render import env_gallery
 
-    env_gallery({fam: params["envs"][fam]["levels"] for fam in ("hch", "hca", "hcu")}, "reports/figures/envs.png")
+    env_gallery({fam: params["envs"][fam]["levels"] for fam in FAMILIES}, "reports/figures/envs.png")
     print(report.table_markdown(df))
 
 
