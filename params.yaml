@@ -29,7 +29,7 @@ pretrain:          # DIAYN on the source env hc (paper Sec. 3, Eq. 1-2)
 collect:           # Eq. 3-4: key states S~ and primitive actions A_z
   L: 5                   # trajectories per skill
   T: 250                 # steps per trajectory (paper: 250; Fig. 6 also 150)
-  K: 100                 # actions sampled per (skill, state): mu, sigma of Eq. 8 are K-sample estimates
+  K: 100                 # actions sampled per (skill, state), >= 4: mu, sigma of Eq. 8 are K-sample estimates
   sampling: skills       # skills = the paper's key subset; random = Fig. 6 ablation (uniform-random policy)
 
 ica:               # Eq. 5-7: PCA spectrum (Fig. 1), |Z^| and FastICA
