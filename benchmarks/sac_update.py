@@ -6,13 +6,20 @@ two separate Q networks, separate Adam optimizers for critics / actor / alpha, `
 + ``backward`` + ``step``, and a Python loop over parameters for the Polyak target update.
 Both sample their batches from preallocated tensors with a seeded ``torch.Generator``.
 
-The two are measured in the same process, in alternating rounds (so a neighbour's load hits
-both alike), after warm-up; the first (compiling) call of the project's update is timed
-separately as ``compile_seconds``. ``torch.set_num_threads`` is set to ``--threads`` (default:
-all cores, 2 here): the update's 256-wide products use both cores well.
+Populations (``ist.sac.PopulationSAC``): ``--members 8`` also measures one compiled update
+that advances 8 independent learners (stacked weights, batched products), ``--dtypes float32
+bfloat16`` each precision (bf16 = autocast of the products; weights, optimizer and losses stay
+fp32). A population's ``updates_per_s`` counts population updates; ``ratio`` is member-updates
+per second (``members * updates_per_s``) over the baseline's.
+
+All contenders are measured in the same process, in alternating rounds (so a neighbour's load
+hits all alike), after warm-up; the median round is reported. The first (compiling) call of
+each compiled update is timed separately as ``compile_seconds``. ``torch.set_num_threads`` is
+set to ``--threads`` (default: all cores, 2 here).
 
     python benchmarks/sac_update.py --json          # one JSON object (DESIGN.md contract)
     python benchmarks/sac_update.py --json --eager  # also the project's update without compile (a list)
+    python benchmarks/sac_update.py --json --members 8 --dtypes float32 bfloat16   # populations (a list)
 """
 
 from __future__ import annotations
@@ -27,7 +34,7 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-from ist.sac import SAC, SACConfig
+from ist.sac import SAC, PopulationSAC, SACConfig
 
 OBS_DIM, ACT_DIM, HIDDEN, BATCH = 17, 6, 256, 256
 
@@ -149,6 +156,18 @@ def make_project_sac(data: dict[str, torch.Tensor], compile: bool) -> SAC:
     return agent
 
 
+def make_population(data: dict[str, torch.Tensor], members: int, dtype: str) -> PopulationSAC:
+    """A compiled population whose every member samples from the same random data."""
+    agent = PopulationSAC(OBS_DIM, ACT_DIM, SACConfig(hidden_sizes=(HIDDEN, HIDDEN), batch_size=BATCH, dtype=dtype,
+                                                      device="cpu"), seeds=range(members))
+    n = data["obs"].shape[0]
+    for buf in agent.buffers:
+        for k in ("obs", "act", "rew", "next_obs", "terminated"):
+            getattr(buf, k)[:n] = data[k]
+        buf.size = buf.ptr = n
+    return agent
+
+
 def timed(fn, n: int) -> float:
     """Updates per second of ``n`` calls of ``fn``."""
     t = time.perf_counter()
@@ -161,47 +180,56 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--json", action="store_true", help="print JSON only")
     p.add_argument("--rounds", type=int, default=7, help="alternating measurement rounds")
-    p.add_argument("--updates", type=int, default=100, help="updates per round and contender")
+    p.add_argument("--updates", type=int, default=100, help="single-learner updates per round and contender")
     p.add_argument("--threads", type=int, default=os.cpu_count(), help="torch.set_num_threads")
     p.add_argument("--eager", action="store_true", help="also measure the project's update with compile=False")
+    p.add_argument("--members", type=int, nargs="*", default=[], help="population sizes to measure, e.g. 4 8")
+    p.add_argument("--dtypes", nargs="+", default=["float32"], choices=["float32", "bfloat16"],
+                   help="precisions of the population variants")
     args = p.parse_args()
     torch.set_num_threads(args.threads)
 
     data = random_data(10_000)
     baseline = BaselineSAC(data)
-    contenders = {"baseline": baseline.update}
+    contenders: dict[str, tuple] = {"baseline": (baseline.update, 1, "float32", 0.0)}  # fn, members, dtype, compile s
     t = time.perf_counter()
     project = make_project_sac(data, compile=True)
     project.update()
-    compile_seconds = time.perf_counter() - t
-    contenders["compiled"] = project.update
+    contenders["compiled"] = (project.update, 1, "float32", time.perf_counter() - t)
     if args.eager:
         eager = make_project_sac(data, compile=False)
-        contenders["eager"] = eager.update
-    for fn in contenders.values():  # warm-up
-        timed(fn, 20)
+        contenders["eager (compile=False)"] = (eager.update, 1, "float32", 0.0)
+    for m in args.members:
+        for dtype in args.dtypes:
+            t = time.perf_counter()
+            pop = make_population(data, m, dtype)
+            pop.update()
+            contenders[f"population M={m} {dtype}"] = (pop.update, m, dtype, time.perf_counter() - t)
+    for fn, *_ in contenders.values():  # warm-up
+        timed(fn, 10)
 
     rates: dict[str, list[float]] = {k: [] for k in contenders}
     for _ in range(args.rounds):
-        for name, fn in contenders.items():
-            rates[name].append(timed(fn, args.updates))
+        for name, (fn, members, _, _) in contenders.items():
+            # about the same wall time per contender and round: fewer calls of bigger updates
+            rates[name].append(timed(fn, max(5, args.updates // members)))
     med = {k: statistics.median(v) for k, v in rates.items()}
 
-    def variant(name: str, label: str, extra: dict) -> dict:
-        return {"variant": label, "baseline_updates_per_s": med["baseline"], "updates_per_s": med[name],
-                "members": 1, "dtype": "float32", "ratio": med[name] / med["baseline"], "threads": args.threads,
-                "rounds": args.rounds, "updates_per_round": args.updates, **extra}
-
-    out: dict | list = variant("compiled", "compiled", {"compile_seconds": compile_seconds})
-    if args.eager:
-        out = [out, variant("eager", "eager (compile=False)", {})]
+    out = []
+    for name, (_, members, dtype, compile_seconds) in contenders.items():
+        if name == "baseline":
+            continue
+        out.append({"variant": name, "baseline_updates_per_s": med["baseline"], "updates_per_s": med[name],
+                    "members": members, "dtype": dtype, "member_updates_per_s": members * med[name],
+                    "ratio": members * med[name] / med["baseline"], "compile_seconds": compile_seconds,
+                    "threads": args.threads, "rounds": args.rounds})
     if args.json:
-        print(json.dumps(out))
+        print(json.dumps(out[0] if len(out) == 1 else out))
     else:
-        for o in out if isinstance(out, list) else [out]:
-            print(f"{o['variant']:>22}: {o['updates_per_s']:7.1f} updates/s, baseline "
-                  f"{o['baseline_updates_per_s']:7.1f}, ratio {o['ratio']:.2f}")
-        print(f"compile time {compile_seconds:.1f} s; per-round rates: {json.dumps(rates)}")
+        for o in out:
+            print(f"{o['variant']:>28}: {o['member_updates_per_s']:7.1f} member-updates/s, baseline "
+                  f"{o['baseline_updates_per_s']:7.1f}, ratio {o['ratio']:.2f}, compile {o['compile_seconds']:.1f} s")
+        print(f"per-round rates: {json.dumps({k: [round(x, 1) for x in v] for k, v in rates.items()})}")
 
 
 if __name__ == "__main__":

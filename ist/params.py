@@ -166,6 +166,7 @@ SCHEMA: dict[str, Any] = {
         "buffer_size": _int(1),
         "learning_starts": _int(0),
         "alpha": _alpha,
+        "dtype": _choice("float32", "bfloat16"),
         "checkpoint_every": _int(1),
         "gifs": _bool,
     },

@@ -49,7 +49,7 @@ import json
 import math
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable, NamedTuple, Sequence
 
@@ -86,6 +86,7 @@ class SACConfig:
     init_alpha: float = 1.0  # starting temperature when alpha == "auto"
     target_entropy: float | None = None  # None = -act_dim
     compile: bool = True  # torch.compile the whole update; False = eager, same numerics
+    dtype: str = "float32"  # float32 | bfloat16 (autocast of the networks' products in the update; weights stay fp32)
     device: str = "auto"  # auto | cpu | cuda (auto = cuda when available)
 
     def __post_init__(self) -> None:
@@ -115,6 +116,8 @@ class SACConfig:
             raise ValueError(f"target_entropy must be a float or None (= -act_dim), got {self.target_entropy!r}")
         if self.device not in ("auto", "cpu", "cuda") and not str(self.device).startswith("cuda:"):
             raise ValueError(f"device must be one of auto | cpu | cuda, got {self.device!r}")
+        if self.dtype not in ("float32", "bfloat16"):
+            raise ValueError(f"dtype must be one of float32 | bfloat16, got {self.dtype!r}")
         if not isinstance(self.compile, bool):
             raise ValueError(f"compile must be True or False, got {self.compile!r}")
 
@@ -210,6 +213,17 @@ def mlp(sizes: Sequence[int]) -> nn.Sequential:
     return nn.Sequential(*layers)
 
 
+def squash_log_std(raw: torch.Tensor) -> torch.Tensor:
+    """Smooth clamp of a raw log-std into [LOG_STD_MIN, LOG_STD_MAX] (CleanRL's tanh form)."""
+    return LOG_STD_MIN + 0.5 * (LOG_STD_MAX - LOG_STD_MIN) * (torch.tanh(raw) + 1)
+
+
+def squashed_sample(mean: torch.Tensor, log_std: torch.Tensor, noise: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Reparameterised action ``tanh(mean + std * noise)`` and its log-probability (summed over actions)."""
+    u = mean + log_std.exp() * noise
+    return torch.tanh(u), tanh_gaussian_log_prob(u, mean, log_std)
+
+
 class Actor(nn.Module):
     """Tanh-squashed diagonal Gaussian policy; ``forward`` gives the pre-squash mean and log-std."""
 
@@ -221,48 +235,125 @@ class Actor(nn.Module):
 
     def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         h = self.trunk(obs)
-        log_std = torch.tanh(self.log_std(h))
-        log_std = LOG_STD_MIN + 0.5 * (LOG_STD_MAX - LOG_STD_MIN) * (log_std + 1)  # smooth clamp to [-5, 2]
-        return self.mean(h), log_std
+        return self.mean(h).float(), squash_log_std(self.log_std(h).float())  # fp32 out, also under autocast
 
     def sample(self, obs: torch.Tensor, noise: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Reparameterised action ``tanh(mean + std * noise)`` and its log-probability, shape (B,)."""
-        mean, log_std = self(obs)
-        u = mean + log_std.exp() * noise
-        return torch.tanh(u), tanh_gaussian_log_prob(u, mean, log_std)
+        return squashed_sample(*self(obs), noise)
+
+
+class StackedActor(nn.Module):
+    """M independent :class:`Actor` networks held as stacked weights, evaluated with batched products.
+
+    Layer ``l`` has weights of shape ``(M, in, out)`` and biases ``(M, 1, out)``; the mean and
+    log-std heads are one ``(M, hidden, 2 act_dim)`` layer. ``forward`` maps ``(M, B, obs_dim)`` to
+    ``(M, B, act_dim)`` twice; member ``i`` computes what ``actors[i]`` computes, up to float rounding.
+    """
+
+    def __init__(self, actors: Sequence[Actor]) -> None:
+        super().__init__()
+        linears = [[m for m in a.trunk.modules() if isinstance(m, nn.Linear)] for a in actors]
+        self.act_dim = actors[0].mean.out_features
+        self.weights = nn.ParameterList()
+        self.biases = nn.ParameterList()
+        with torch.no_grad():
+            for layer in zip(*linears):
+                self.weights.append(nn.Parameter(torch.stack([lin.weight.T for lin in layer]).contiguous()))
+                self.biases.append(nn.Parameter(torch.stack([lin.bias[None] for lin in layer]).contiguous()))
+            self.weights.append(nn.Parameter(torch.stack([torch.cat([a.mean.weight, a.log_std.weight]).T
+                                                          for a in actors]).contiguous()))
+            self.biases.append(nn.Parameter(torch.stack([torch.cat([a.mean.bias, a.log_std.bias])[None]
+                                                         for a in actors]).contiguous()))
+
+    def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        x = obs
+        n = len(self.weights)
+        for i, (w, b) in enumerate(zip(self.weights, self.biases)):
+            x = torch.baddbmm(b, x, w)
+            if i < n - 1:
+                x = F.relu(x)
+        x = x.float()
+        return x[..., : self.act_dim], squash_log_std(x[..., self.act_dim:])
+
+    def sample(self, obs: torch.Tensor, noise: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return squashed_sample(*self(obs), noise)
+
+    def member_tensors(self, tensors: Sequence[torch.Tensor], i: int) -> list[torch.Tensor]:
+        """Member ``i``'s slice of tensors laid out like ``self.parameters()``, in :class:`Actor`'s layout.
+
+        Works for the parameters themselves and for anything parallel to them (Adam moments):
+        ``tensors`` is all layer weights, then all biases; the result is Actor's parameter order.
+        """
+        a, n = self.act_dim, len(tensors) // 2
+        ws, bs = tensors[:n], tensors[n:]
+        out: list[torch.Tensor] = []
+        for w, b in zip(ws[:-1], bs[:-1]):
+            out += [w[i].T.clone(), b[i, 0].clone()]
+        hw, hb = ws[-1][i], bs[-1][i, 0]
+        return out + [hw[:, :a].T.clone(), hb[:a].clone(), hw[:, a:].T.clone(), hb[a:].clone()]
+
+    @staticmethod
+    def set_member_tensors(tensors: Sequence[torch.Tensor], i: int, solo: Sequence[torch.Tensor]) -> None:
+        """Inverse of :meth:`member_tensors`: write an :class:`Actor`-order list into member ``i``'s slice."""
+        n = len(tensors) // 2
+        ws, bs = tensors[:n], tensors[n:]
+        with torch.no_grad():
+            for k in range(n - 1):
+                ws[k][i].copy_(solo[2 * k].T)
+                bs[k][i, 0].copy_(solo[2 * k + 1])
+            t = 2 * (n - 1)
+            ws[-1][i].copy_(torch.cat([solo[t], solo[t + 2]]).T)
+            bs[-1][i, 0].copy_(torch.cat([solo[t + 1], solo[t + 3]]))
 
 
 class TwinQ(nn.Module):
     """Two Q networks stacked into one: layer weights of shape ``(2, in, out)``, applied with baddbmm.
 
-    ``forward(obs, act)`` returns both critics' values, shape ``(2, B)``. Each member is
+    ``forward(obs, act)`` returns both critics' values, shape ``(2, B)``. Each critic is
     initialised like ``nn.Linear`` (uniform in +-1/sqrt(fan_in)), independently.
+    :meth:`stack` puts the twins of M learners into one module with weights ``(M, 2, in, out)``,
+    which maps ``(M, B, ·)`` inputs to ``(M, 2, B)`` values with one batched product a layer.
     """
 
-    def __init__(self, obs_dim: int, act_dim: int, hidden_sizes: Sequence[int], members: int = 2) -> None:
+    def __init__(self, obs_dim: int, act_dim: int, hidden_sizes: Sequence[int], critics: int = 2) -> None:
         super().__init__()
         sizes = [obs_dim + act_dim, *hidden_sizes, 1]
         self.weights = nn.ParameterList()
         self.biases = nn.ParameterList()
         for fan_in, fan_out in zip(sizes[:-1], sizes[1:]):
             bound = 1.0 / math.sqrt(fan_in)
-            self.weights.append(nn.Parameter(torch.empty(members, fan_in, fan_out).uniform_(-bound, bound)))
-            self.biases.append(nn.Parameter(torch.empty(members, 1, fan_out).uniform_(-bound, bound)))
+            self.weights.append(nn.Parameter(torch.empty(critics, fan_in, fan_out).uniform_(-bound, bound)))
+            self.biases.append(nn.Parameter(torch.empty(critics, 1, fan_out).uniform_(-bound, bound)))
+
+    @classmethod
+    def stack(cls, twins: Sequence["TwinQ"]) -> "TwinQ":
+        """The twins of several learners as one module (leading member axis on every parameter)."""
+        out = cls.__new__(cls)
+        nn.Module.__init__(out)
+        with torch.no_grad():
+            out.weights = nn.ParameterList([nn.Parameter(torch.stack(ws)) for ws in zip(*(t.weights for t in twins))])
+            out.biases = nn.ParameterList([nn.Parameter(torch.stack(bs)) for bs in zip(*(t.biases for t in twins))])
+        return out
 
     def forward(self, obs: torch.Tensor, act: torch.Tensor, detach_params: bool = False) -> torch.Tensor:
-        x = torch.cat([obs, act], dim=-1)
-        x = x.unsqueeze(0).expand(self.weights[0].shape[0], *x.shape)  # (2, B, in)
+        lead = self.weights[0].shape[:-2]  # (2,) alone, (M, 2) for a population
+        x = torch.cat([obs, act], dim=-1)  # (B, in) or (M, B, in)
+        x = x.unsqueeze(-3).expand(*lead, *x.shape[-2:]).reshape(-1, *x.shape[-2:])  # (critics, B, in)
         n = len(self.weights)
         for i, (w, b) in enumerate(zip(self.weights, self.biases)):
             if detach_params:
                 w, b = w.detach(), b.detach()
-            x = torch.baddbmm(b, x, w)
+            x = torch.baddbmm(b.reshape(-1, *b.shape[-2:]), x, w.reshape(-1, *w.shape[-2:]))
             if i < n - 1:
                 x = F.relu(x)
-        return x.squeeze(-1)
+        return x.float().reshape(*lead, -1)
 
 
 # ----------------------------------------------------------------------------- loss pieces (pure)
+#
+# Each works on one learner's tensors or on a population's, whose tensors carry a leading member
+# axis: a population's loss is the sum of its members' losses, so each member's gradient is the
+# one it would have alone.
 
 
 def tanh_gaussian_log_prob(u: torch.Tensor, mean: torch.Tensor, log_std: torch.Tensor) -> torch.Tensor:
@@ -280,31 +371,39 @@ def q_target(rew: torch.Tensor, terminated: torch.Tensor, next_q: torch.Tensor, 
              alpha: torch.Tensor | float, gamma: float) -> torch.Tensor:
     """Soft Bellman target r + gamma (1 - terminated) (min_i Q'_i(s', a') - alpha log pi(a'|s')).
 
-    ``next_q`` has shape (2, B) (both target critics) or (B,) (already the minimum).
+    ``next_q`` has shape (2, B) (both target critics) or (B,) (already the minimum); with a
+    population, (M, 2, B) and ``alpha`` of shape (M, 1).
     """
-    if next_q.dim() == 2:
-        next_q = next_q.min(0).values
+    if next_q.dim() == rew.dim() + 1:
+        next_q = next_q.min(-2).values
     return rew + gamma * (1.0 - terminated) * (next_q - alpha * next_log_prob)
 
 
 def critic_loss(q: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-    """Sum over the critics of the mean squared TD error; ``q`` is (2, B), ``target`` (B,)."""
-    return ((q - target.unsqueeze(0)) ** 2).mean(-1).sum()
+    """Sum over the critics (and members) of the mean squared TD error; ``q`` is (2, B), ``target`` (B,)."""
+    return ((q - target.unsqueeze(-2)) ** 2).mean(-1).sum()
 
 
 def actor_loss(q: torch.Tensor, log_prob: torch.Tensor, alpha: torch.Tensor | float) -> torch.Tensor:
-    """E[alpha log pi(a|s) - min_i Q_i(s, a)], ``q`` of shape (2, B) or (B,)."""
-    if q.dim() == 2:
-        q = q.min(0).values
-    return (alpha * log_prob - q).mean()
+    """E[alpha log pi(a|s) - min_i Q_i(s, a)], ``q`` of shape (2, B) or (B,); summed over members."""
+    if q.dim() == log_prob.dim() + 1:
+        q = q.min(-2).values
+    return (alpha * log_prob - q).mean(-1).sum()
 
 
 def temperature_loss(log_alpha: torch.Tensor, log_prob: torch.Tensor, target_entropy: float) -> torch.Tensor:
     """-E[log_alpha (log pi + target_entropy)]: raises alpha while the entropy is below target."""
-    return -(log_alpha * (log_prob.detach() + target_entropy)).mean()
+    if log_alpha.dim() == 1:  # population: one temperature per member, (M,) against (M, B)
+        log_alpha = log_alpha.unsqueeze(-1)
+    return -(log_alpha * (log_prob.detach() + target_entropy)).mean(-1).sum()
 
 
 # ----------------------------------------------------------------------------- optimizer
+
+
+def _per_member(t: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
+    """A (M,) tensor shaped to broadcast against ``like`` of shape (M, ...)."""
+    return t.reshape(t.shape[0], *([1] * (like.dim() - 1)))
 
 
 class Adam:
@@ -314,17 +413,25 @@ class Adam:
     traces it into the update's graph (``torch.optim.Adam``'s fused kernel and ``zero_grad``
     break graphs). ``step(grads)`` takes the gradients explicitly (``torch.autograd.grad``), so
     no ``.grad`` fields are kept or zeroed. Matches ``torch.optim.Adam`` up to float rounding.
+
+    With ``members=M`` every tensor has a leading member axis and each member keeps its own step
+    count; ``step(grads, mask)`` then advances only the members where the bool ``mask`` (M,) is
+    true and leaves the others' parameters and moments bit-for-bit unchanged.
     """
 
-    def __init__(self, params, lr: float, betas: tuple[float, float] = (0.9, 0.999), eps: float = 1e-8) -> None:
+    def __init__(self, params, lr: float, betas: tuple[float, float] = (0.9, 0.999), eps: float = 1e-8,
+                 members: int | None = None) -> None:
         self.params = list(params)
         self.lr, self.betas, self.eps = float(lr), betas, float(eps)
         self.exp_avg = [torch.zeros_like(p, requires_grad=False) for p in self.params]
         self.exp_avg_sq = [torch.zeros_like(p, requires_grad=False) for p in self.params]
-        self.steps = torch.zeros((), dtype=torch.float32, device=self.params[0].device)
+        shape = () if members is None else (members,)
+        self.steps = torch.zeros(shape, dtype=torch.float32, device=self.params[0].device)
 
     @torch.no_grad()
-    def step(self, grads: Sequence[torch.Tensor]) -> None:
+    def step(self, grads: Sequence[torch.Tensor], mask: torch.Tensor | None = None) -> None:
+        if mask is not None:
+            return self._masked_step(list(grads), mask)
         beta1, beta2 = self.betas
         grads = list(grads)
         self.steps.add_(1)
@@ -339,6 +446,22 @@ class Adam:
         update = torch._foreach_div(self.exp_avg, denom)
         torch._foreach_mul_(update, step_size)
         torch._foreach_sub_(self.params, update)  # p <- p - lr m_hat / (sqrt(v_hat) + eps)
+
+    def _masked_step(self, grads: list[torch.Tensor], mask: torch.Tensor) -> None:
+        """The same step per member, selected by ``torch.where`` (NaN-safe for members left out)."""
+        beta1, beta2 = self.betas
+        self.steps.add_(mask.to(self.steps.dtype))
+        step_size = self.lr / (1 - beta1**self.steps)  # (M,); inf for a member never stepped, discarded below
+        bias_correction2_sqrt = (1 - beta2**self.steps).sqrt()
+        for p, m, v, g in zip(self.params, self.exp_avg, self.exp_avg_sq, grads):
+            keep = _per_member(mask, p)
+            m_new = torch.lerp(m, g, 1 - beta1)
+            v_new = torch.addcmul(v * beta2, g, g, value=1 - beta2)
+            denom = v_new.sqrt() / _per_member(bias_correction2_sqrt, p) + self.eps
+            p_new = p - _per_member(step_size, p) * (m_new / denom)
+            m.copy_(torch.where(keep, m_new, m))
+            v.copy_(torch.where(keep, v_new, v))
+            p.copy_(torch.where(keep, p_new, p))
 
     def state_dict(self) -> dict[str, Any]:
         return {"exp_avg": [t.clone() for t in self.exp_avg], "exp_avg_sq": [t.clone() for t in self.exp_avg_sq],
@@ -355,44 +478,70 @@ class Adam:
 # ----------------------------------------------------------------------------- the agent
 
 
+def _clone_tree(x: Any) -> Any:
+    """A deep copy of nested dicts/lists of tensors (a snapshot that later updates cannot change)."""
+    if isinstance(x, torch.Tensor):
+        return x.detach().clone()
+    if isinstance(x, dict):
+        return {k: _clone_tree(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return type(x)(_clone_tree(v) for v in x)
+    return x
+
+
 class SAC:
-    """Soft Actor-Critic with stacked twin critics and a (optionally compiled) one-function update."""
+    """Soft Actor-Critic with stacked twin critics and a (optionally compiled) one-function update.
+
+    One learner. :class:`PopulationSAC` trains M of them at once with the same update function;
+    both present the member interface (``members``, ``policy_actions``, ``random_actions``,
+    ``store``, ``learn``, ``member_state_dict``) that :func:`train` drives.
+    """
+
+    members = 1
 
     def __init__(self, obs_dim: int, act_dim: int, config: SACConfig | None = None, seed: int = 0) -> None:
         config = SACConfig() if config is None else config
         self.config, self.obs_dim, self.act_dim, self.seed = config, int(obs_dim), int(act_dim), int(seed)
         self.device = resolve_device(config.device)
-        with torch.random.fork_rng(devices=[]):  # seeded initialisation, global RNG left untouched
-            torch.manual_seed(seed)
-            self.actor = Actor(obs_dim, act_dim, config.hidden_sizes).to(self.device)
-            self.qf = TwinQ(obs_dim, act_dim, config.hidden_sizes).to(self.device)
-            self.qf_target = TwinQ(obs_dim, act_dim, config.hidden_sizes).to(self.device)
-        self.qf_target.load_state_dict(self.qf.state_dict())
-        self.qf_target.requires_grad_(False)
-
-        self.actor_opt = Adam(self.actor.parameters(), lr=config.policy_lr)
-        self.q_opt = Adam(self.qf.parameters(), lr=config.q_lr)
-        self.autotune = config.alpha == "auto"
-        init = config.init_alpha if self.autotune else max(float(config.alpha), 1e-30)
-        self.log_alpha = torch.tensor(math.log(init), device=self.device, requires_grad=self.autotune)
-        self.fixed_alpha = None if self.autotune else float(config.alpha)
-        self.alpha_opt = Adam([self.log_alpha], lr=config.alpha_lr) if self.autotune else None
-        self.target_entropy = float(-act_dim if config.target_entropy is None else config.target_entropy)
-
+        self.actor, self.qf, self.qf_target = self._init_networks(seed)
+        self._setup_optimizers(members=None)
         self.buffer = ReplayBuffer(obs_dim, act_dim, config.buffer_size, self.device)
         self.generator = torch.Generator(device=self.device).manual_seed(seed)  # batch indices, policy noise
         self.np_rng = np.random.default_rng(seed)  # uniform warm-up actions
         self.num_updates = 0
+        self._update_fn = torch.compile(self._update_step) if config.compile else self._update_step
 
+    def _init_networks(self, seed: int) -> tuple[Actor, TwinQ, TwinQ]:
+        """A learner's networks as ``seed`` makes them (global RNG left untouched); targets = critics."""
+        cfg = self.config
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(seed)
+            actor = Actor(self.obs_dim, self.act_dim, cfg.hidden_sizes).to(self.device)
+            qf = TwinQ(self.obs_dim, self.act_dim, cfg.hidden_sizes).to(self.device)
+            qf_target = TwinQ(self.obs_dim, self.act_dim, cfg.hidden_sizes).to(self.device)
+        qf_target.load_state_dict(qf.state_dict())
+        qf_target.requires_grad_(False)
+        return actor, qf, qf_target
+
+    def _setup_optimizers(self, members: int | None) -> None:
+        cfg = self.config
+        self.actor_opt = Adam(self.actor.parameters(), lr=cfg.policy_lr, members=members)
+        self.q_opt = Adam(self.qf.parameters(), lr=cfg.q_lr, members=members)
+        self.autotune = cfg.alpha == "auto"
+        init = cfg.init_alpha if self.autotune else max(float(cfg.alpha), 1e-30)
+        shape = () if members is None else (members,)
+        self.log_alpha = torch.full(shape, math.log(init), device=self.device, requires_grad=self.autotune)
+        self.fixed_alpha = None if self.autotune else float(cfg.alpha)
+        self.alpha_opt = Adam([self.log_alpha], lr=cfg.alpha_lr, members=members) if self.autotune else None
+        self.target_entropy = float(-self.act_dim if cfg.target_entropy is None else cfg.target_entropy)
         self._online_params = list(self.qf.parameters())
         self._target_params = list(self.qf_target.parameters())
-        self._update_fn = torch.compile(self._update_step) if config.compile else self._update_step
 
     # -- acting
 
     @property
     def alpha(self) -> float:
-        return self.fixed_alpha if self.fixed_alpha is not None else float(self.log_alpha.detach().exp())
+        return self.fixed_alpha if self.fixed_alpha is not None else float(self.log_alpha.detach().exp().mean())
 
     @torch.no_grad()
     def act(self, obs: np.ndarray, deterministic: bool = False) -> np.ndarray:
@@ -413,65 +562,123 @@ class SAC:
         """A uniform action in [-1, 1]^act_dim from the agent's numpy generator (warm-up)."""
         return self.np_rng.uniform(-1.0, 1.0, self.act_dim).astype(np.float32)
 
+    # -- the member interface of train(): rows are members, only the listed ones are touched
+
+    def policy_actions(self, obs: np.ndarray, members: Sequence[int]) -> np.ndarray:
+        """Stochastic policy actions, shape (M, act_dim), for obs (M, obs_dim); rows not listed are 0."""
+        out = np.zeros((self.members, self.act_dim), dtype=np.float32)
+        if 0 in members:
+            out[0] = self.act(obs[0])
+        return out
+
+    def random_actions(self, members: Sequence[int]) -> np.ndarray:
+        out = np.zeros((self.members, self.act_dim), dtype=np.float32)
+        if 0 in members:
+            out[0] = self.random_action()
+        return out
+
+    def store(self, i: int, obs: np.ndarray, act: np.ndarray, rew: float, next_obs: np.ndarray,
+              terminated: bool) -> None:
+        """Add one transition to member ``i``'s replay buffer."""
+        self.buffer.add(obs, act, rew, next_obs, terminated)
+
+    def learn(self, members: Sequence[int], relabel: Callable[[Batch], Batch] | None = None) -> None:
+        """One gradient step of the listed members, each on a batch from its own buffer."""
+        batch = self.sample_batch()
+        self.update(relabel(batch) if relabel is not None else batch)
+
+    def member_state_dict(self, i: int) -> dict[str, Any]:
+        """A snapshot (deep copy) of member ``i``'s whole state, in the one-learner layout."""
+        return _clone_tree(self.state_dict())
+
+    def load_member_state_dict(self, i: int, d: dict[str, Any]) -> None:
+        self.load_state_dict(d)
+
     # -- learning
 
     def sample_batch(self) -> Batch:
         """``config.batch_size`` transitions from the replay buffer (agent's generator)."""
         return self.buffer.sample(self.config.batch_size, self.generator)
 
+    def _update_noise(self, batch_size: int) -> tuple[torch.Tensor, torch.Tensor]:
+        shape = (batch_size, self.act_dim)
+        return (torch.randn(shape, generator=self.generator, device=self.device),
+                torch.randn(shape, generator=self.generator, device=self.device))
+
     def update(self, batch: Batch | None = None) -> dict[str, torch.Tensor]:
         """One gradient step of critics, actor, temperature and targets; returns detached tensors."""
         batch = self.sample_batch() if batch is None else Batch(*(t.detach() for t in batch))  # relabels carry no graph
-        shape = (batch.obs.shape[0], self.act_dim)
-        noise_next = torch.randn(shape, generator=self.generator, device=self.device)
-        noise_pi = torch.randn(shape, generator=self.generator, device=self.device)
-        if self.config.compile:
-            with torch._dynamo.config.patch(trace_autograd_ops=True):  # trace torch.autograd.grad into the graph
-                out = self._update_fn(*batch, noise_next, noise_pi)
-        else:
-            out = self._update_step(*batch, noise_next, noise_pi)
+        noise_next, noise_pi = self._update_noise(batch.obs.shape[-2])
+        out = self._call_update(batch, noise_next, noise_pi, None)
         self.num_updates += 1
         return out
 
-    def _update_step(self, obs, act, rew, next_obs, terminated, noise_next, noise_pi) -> dict[str, torch.Tensor]:
-        """The whole SAC gradient step, top to bottom (compiled as one function when configured)."""
+    def _call_update(self, batch: Batch, noise_next, noise_pi, mask) -> dict[str, torch.Tensor]:
+        if self.config.compile:
+            with torch._dynamo.config.patch(trace_autograd_ops=True):  # trace torch.autograd.grad into the graph
+                return self._update_fn(*batch, noise_next, noise_pi, mask)
+        return self._update_step(*batch, noise_next, noise_pi, mask)
+
+    def _autocast(self):
+        """bf16 autocast of the networks' products when ``config.dtype == 'bfloat16'``; fp32 otherwise."""
+        return torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.config.dtype == "bfloat16")
+
+    def _update_step(self, obs, act, rew, next_obs, terminated, noise_next, noise_pi, mask=None) -> dict[str, torch.Tensor]:
+        """The whole SAC gradient step, top to bottom (compiled as one function when configured).
+
+        One learner's tensors are (B, ·); a population's are (M, B, ·), with ``mask`` (M,) naming
+        the members that step (the others stay exactly as they were).
+        """
         cfg = self.config
-        alpha = self.log_alpha.detach().exp() if self.autotune else self.fixed_alpha
+        if self.autotune:
+            alpha = self.log_alpha.detach().exp()
+            alpha = alpha.unsqueeze(-1) if alpha.dim() == 1 else alpha  # (M, 1) against (M, B)
+        else:
+            alpha = self.fixed_alpha
 
         # 1. soft Bellman target from the target critics; terminations mask the bootstrap
-        with torch.no_grad():
+        with torch.no_grad(), self._autocast():
             next_act, next_log_prob = self.actor.sample(next_obs, noise_next)
             next_q = self.qf_target(next_obs, next_act)
-            target = q_target(rew, terminated, next_q, next_log_prob, alpha, cfg.gamma)
+        target = q_target(rew, terminated, next_q, next_log_prob, alpha, cfg.gamma).detach()
 
         # 2. critic step (both critics at once)
-        q = self.qf(obs, act)
+        with self._autocast():
+            q = self.qf(obs, act)
         q_loss = critic_loss(q, target)
-        self.q_opt.step(torch.autograd.grad(q_loss, self.q_opt.params))
+        self.q_opt.step(torch.autograd.grad(q_loss, self.q_opt.params), mask)
 
         # 3. actor step through the online critics (weights detached: no critic gradients)
-        pi_act, log_prob = self.actor.sample(obs, noise_pi)
-        pi_loss = actor_loss(self.qf(obs, pi_act, detach_params=True), log_prob, alpha)
-        self.actor_opt.step(torch.autograd.grad(pi_loss, self.actor_opt.params))
+        with self._autocast():
+            pi_act, log_prob = self.actor.sample(obs, noise_pi)
+            q_pi = self.qf(obs, pi_act, detach_params=True)
+        pi_loss = actor_loss(q_pi, log_prob, alpha)
+        self.actor_opt.step(torch.autograd.grad(pi_loss, self.actor_opt.params), mask)
 
         # 4. temperature step towards the target entropy
         if self.autotune:
             a_loss = temperature_loss(self.log_alpha, log_prob, self.target_entropy)
-            self.alpha_opt.step(torch.autograd.grad(a_loss, self.alpha_opt.params))
+            self.alpha_opt.step(torch.autograd.grad(a_loss, self.alpha_opt.params), mask)
         else:
             a_loss = torch.zeros((), device=obs.device)
 
         # 5. Polyak update of the target critics, one fused op
         with torch.no_grad():
-            torch._foreach_lerp_(self._target_params, self._online_params, cfg.tau)
+            if mask is None:
+                torch._foreach_lerp_(self._target_params, self._online_params, cfg.tau)
+            else:
+                for t, o in zip(self._target_params, self._online_params):
+                    t.copy_(torch.where(_per_member(mask, t), torch.lerp(t, o, cfg.tau), t))
 
+        members = obs.shape[:-2]  # () alone, (M,) for a population: losses come back per member
+        scale = 1.0 / obs.shape[0] if members else 1.0
         return {
-            "q_loss": q_loss.detach(),
-            "actor_loss": pi_loss.detach(),
-            "alpha_loss": a_loss.detach(),
-            "alpha": self.log_alpha.detach().exp() if self.autotune else torch.full((), alpha, device=obs.device),
-            "entropy": -log_prob.detach().mean(),
-            "q_mean": q.detach().mean(),
+            "q_loss": q_loss.detach() * scale,
+            "actor_loss": pi_loss.detach() * scale,
+            "alpha_loss": a_loss.detach() * scale,
+            "alpha": self.log_alpha.detach().exp() if self.autotune else torch.full(members, alpha, device=obs.device),
+            "entropy": -log_prob.detach().mean(-1),
+            "q_mean": q.detach().flatten(-2).mean(-1),
         }
 
     # -- checkpoints
@@ -508,6 +715,176 @@ class SAC:
         self.num_updates = int(d["num_updates"])
 
 
+class PopulationSAC(SAC):
+    """M independent SAC learners advanced together: stacked weights, one batched, compiled update.
+
+    Member ``i`` has its own weights, Adam moments and step count, temperature, replay buffer,
+    ``torch.Generator`` and numpy generator, all as ``SAC(obs_dim, act_dim, config, seed=seeds[i])``
+    would have them, and it draws its random numbers in the same order. Its trajectory is
+    therefore the one-learner trajectory up to float rounding (batched products round
+    differently from single ones); ``tests/test_population.py`` shows it for M = 4.
+
+    What is shared is only the arithmetic: the M actors are one :class:`StackedActor`, the M twin
+    critics one stacked :class:`TwinQ` (``(M, 2, in, out)`` weights), so each layer of the update is
+    one batched product for all members and ``torch.compile`` fuses the rest. A member can be
+    left out of a step (``learn(members)``): it is computed but not applied.
+    """
+
+    def __init__(self, obs_dim: int, act_dim: int, config: SACConfig | None = None,
+                 seeds: Sequence[int] = (0,)) -> None:
+        config = SACConfig() if config is None else config
+        seeds = [int(s) for s in seeds]
+        if len(seeds) < 1:
+            raise ValueError("PopulationSAC needs at least one seed (one member per seed)")
+        self.config, self.obs_dim, self.act_dim, self.seeds = config, int(obs_dim), int(act_dim), seeds
+        self.seed, self.members = seeds[0], len(seeds)
+        self.device = resolve_device(config.device)
+        solo = [self._init_networks(s) for s in seeds]
+        self._actor_keys = list(solo[0][0].state_dict())
+        self.actor = StackedActor([s[0] for s in solo]).to(self.device)
+        self.qf = TwinQ.stack([s[1] for s in solo]).to(self.device)
+        self.qf_target = TwinQ.stack([s[2] for s in solo]).to(self.device)
+        self.qf_target.requires_grad_(False)
+        self._setup_optimizers(members=self.members)
+        self.buffers = [ReplayBuffer(obs_dim, act_dim, config.buffer_size, self.device) for _ in seeds]
+        self.generators = [torch.Generator(device=self.device).manual_seed(s) for s in seeds]
+        self.np_rngs = [np.random.default_rng(s) for s in seeds]
+        self.member_updates = [0] * self.members
+        self.num_updates = 0  # population steps (each advances the members it lists)
+        self._all = torch.ones(self.members, dtype=torch.bool, device=self.device)
+        self._update_fn = torch.compile(self._update_step) if config.compile else self._update_step
+
+    # -- acting
+
+    @torch.no_grad()
+    def act(self, obs: np.ndarray, deterministic: bool = False, members: Sequence[int] | None = None) -> np.ndarray:
+        """Actions (M, act_dim) for obs (M, obs_dim), each member acting on its row.
+
+        Stochastic actions draw noise from the generators of ``members`` only (default: all);
+        rows of other members are their deterministic actions.
+        """
+        o = torch.as_tensor(np.asarray(obs, dtype=np.float32), device=self.device).reshape(self.members, 1, -1)
+        mean, log_std = self.actor(o)
+        u = mean.clone()
+        if not deterministic:
+            for i in range(self.members) if members is None else members:
+                noise = torch.randn(mean.shape[1:], generator=self.generators[i], device=self.device)
+                u[i] = mean[i] + log_std[i].exp() * noise
+        return torch.tanh(u)[:, 0].cpu().numpy()
+
+    def policy_actions(self, obs: np.ndarray, members: Sequence[int]) -> np.ndarray:
+        return self.act(obs, members=members)
+
+    def random_actions(self, members: Sequence[int]) -> np.ndarray:
+        out = np.zeros((self.members, self.act_dim), dtype=np.float32)
+        for i in members:
+            out[i] = self.np_rngs[i].uniform(-1.0, 1.0, self.act_dim).astype(np.float32)
+        return out
+
+    def store(self, i: int, obs, act, rew, next_obs, terminated) -> None:
+        self.buffers[i].add(obs, act, rew, next_obs, terminated)
+
+    # -- learning
+
+    def sample_batch(self, members: Sequence[int] | None = None) -> Batch:
+        """A (M, B, ·) batch: each listed member's from its buffer and generator, zeros for the rest."""
+        members = range(self.members) if members is None else members
+        B = self.config.batch_size
+        rows: list[Batch | None] = [None] * self.members
+        for i in members:
+            rows[i] = self.buffers[i].sample(B, self.generators[i])
+        empty = Batch(*(torch.zeros(B, *s, device=self.device)
+                        for s in ((self.obs_dim,), (self.act_dim,), (), (self.obs_dim,), ())))
+        return Batch(*(torch.stack(f) for f in zip(*(r if r is not None else empty for r in rows))))
+
+    def learn(self, members: Sequence[int], relabel: Callable[[Batch], Batch] | None = None) -> None:
+        batch = self.sample_batch(members)
+        self.update(relabel(batch) if relabel is not None else batch, members)
+
+    def update(self, batch: Batch | None = None, members: Sequence[int] | None = None) -> dict[str, torch.Tensor]:
+        """One step of the listed members (default: all), on ``batch`` (M, B, ·) or on fresh samples."""
+        members = list(range(self.members)) if members is None else list(members)
+        batch = self.sample_batch(members) if batch is None else Batch(*(t.detach() for t in batch))
+        shape = batch.obs.shape[1:-1] + (self.act_dim,)
+        noise = torch.zeros(2, self.members, *shape, device=self.device)
+        for i in members:  # the order one learner draws them in: next-action noise, then policy noise
+            for k in range(2):
+                noise[k, i] = torch.randn(shape, generator=self.generators[i], device=self.device)
+        mask = self._all if len(members) == self.members else torch.zeros_like(self._all).index_fill_(
+            0, torch.as_tensor(members, dtype=torch.long, device=self.device), True)
+        out = self._call_update(batch, noise[0], noise[1], mask)
+        self.num_updates += 1
+        for i in members:
+            self.member_updates[i] += 1
+        return out
+
+    # -- one member in the one-learner layout
+
+    def member_state_dict(self, i: int) -> dict[str, Any]:
+        """Member ``i``'s state exactly as :meth:`SAC.state_dict` lays it out (loadable into a ``SAC``)."""
+        sa = self.actor
+        actor_params = list(sa.parameters())
+
+        def opt(o: Adam, actor: bool) -> dict[str, Any]:
+            pick = (lambda ts: sa.member_tensors(ts, i)) if actor else (lambda ts: [t[i].clone() for t in ts])
+            return {"exp_avg": pick(o.exp_avg), "exp_avg_sq": pick(o.exp_avg_sq), "steps": o.steps[i].clone(),
+                    "lr": o.lr, "betas": list(o.betas), "eps": o.eps}
+
+        twin = lambda m: {k: v[i].detach().clone() for k, v in m.state_dict().items()}  # noqa: E731
+        return {
+            "actor": dict(zip(self._actor_keys, sa.member_tensors([p.detach() for p in actor_params], i))),
+            "qf": twin(self.qf), "qf_target": twin(self.qf_target),
+            "actor_opt": opt(self.actor_opt, True), "q_opt": opt(self.q_opt, False),
+            "alpha_opt": opt(self.alpha_opt, False) if self.alpha_opt is not None else {},
+            "log_alpha": self.log_alpha.detach()[i].clone(),
+            "buffer": self.buffers[i].state_dict(),
+            "generator": self.generators[i].get_state(),
+            "np_rng": _np_rng_state(self.np_rngs[i]),
+            "num_updates": self.member_updates[i],
+        }
+
+    def load_member_state_dict(self, i: int, d: dict[str, Any]) -> None:
+        """Write a one-learner state (from :meth:`member_state_dict` or :meth:`SAC.state_dict`) into member ``i``."""
+        sa = self.actor
+        with torch.no_grad():
+            sa.set_member_tensors(list(sa.parameters()), i, [d["actor"][k] for k in self._actor_keys])
+            for mod, key in ((self.qf, "qf"), (self.qf_target, "qf_target")):
+                for name, t in mod.state_dict().items():
+                    t[i].copy_(d[key][name])
+            for o, key, actor in ((self.actor_opt, "actor_opt", True), (self.q_opt, "q_opt", False),
+                                  (self.alpha_opt, "alpha_opt", False)):
+                if o is None:
+                    continue
+                for mine, theirs in ((o.exp_avg, d[key]["exp_avg"]), (o.exp_avg_sq, d[key]["exp_avg_sq"])):
+                    if actor:
+                        sa.set_member_tensors(mine, i, theirs)
+                    else:
+                        for t, s in zip(mine, theirs):
+                            t[i].copy_(s)
+                o.steps[i] = d[key]["steps"]
+            self.log_alpha[i] = d["log_alpha"]
+        self.buffers[i].load_state_dict(d["buffer"])
+        self.generators[i].set_state(d["generator"].cpu())
+        _np_rng_load(self.np_rngs[i], d["np_rng"])
+        self.member_updates[i] = int(d["num_updates"])
+
+    def member(self, i: int) -> SAC:
+        """Member ``i`` as a one-learner :class:`SAC` (eager; a copy, later training does not change it)."""
+        solo = SAC(self.obs_dim, self.act_dim, replace(self.config, compile=False), seed=self.seeds[i])
+        solo.load_state_dict(self.member_state_dict(i))
+        return solo
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"members": [self.member_state_dict(i) for i in range(self.members)], "num_updates": self.num_updates}
+
+    def load_state_dict(self, d: dict[str, Any]) -> None:
+        if len(d["members"]) != self.members:
+            raise ValueError(f"checkpoint has {len(d['members'])} members, this population {self.members}")
+        for i, m in enumerate(d["members"]):
+            self.load_member_state_dict(i, m)
+        self.num_updates = int(d["num_updates"])
+
+
 def _np_rng_state(rng: np.random.Generator) -> dict[str, Any]:
     """A numpy Generator's state as plain ints/strings (loadable with weights_only=True)."""
     s = rng.bit_generator.state
@@ -526,7 +903,7 @@ def _np_rng_load(rng: np.random.Generator, d: dict[str, Any]) -> None:
 
 @dataclass
 class TrainResult:
-    """What :func:`train` reports; ``episodes`` has one dict per finished episode."""
+    """What :func:`train` reports (for a population: one per member); ``episodes`` has one dict per finished episode."""
 
     episodes: list[dict] = field(default_factory=list)
     steps: int = 0
@@ -587,116 +964,212 @@ def train(env: gym.Env, agent: SAC, total_steps: int, *, seed: int = 0,
     Asking a finished checkpoint for more steps continues from a fresh episode.
     ``stop(episodes)`` is called at every episode end; a true result ends training.
     """
-    space = check_box_action_space(env)
-    if space.shape != (agent.act_dim,):
-        raise ValueError(f"env action shape {space.shape} does not match agent act_dim={agent.act_dim}")
+    return _train_loop([env], agent, total_steps, [seed], relabel=relabel, extra_state=extra_state,
+                       checkpoint_path=checkpoint_path, checkpoint_every=checkpoint_every,
+                       episode_info_keys=episode_info_keys, progress=progress, postfix=postfix, stop=[stop])[0]
+
+
+def train_population(envs: Sequence[gym.Env], agent: PopulationSAC, total_steps: int, *,
+                     checkpoint_path: str | Path | None = None, checkpoint_every: int = 10_000,
+                     episode_info_keys: Sequence[str] = ("success",), progress: str | None = None,
+                     stop: Callable[[list[dict]], bool] | Sequence[Callable | None] | None = None,
+                     relabel: Callable[[Batch], Batch] | None = None) -> list[TrainResult]:
+    """:func:`train` for a population: member ``i`` learns on ``envs[i]`` with seed ``agent.seeds[i]``.
+
+    Every member follows :func:`train`'s rules on its own: its own step and episode counters,
+    warm-up, episode seeds ``episode_seed(agent.seeds[i], e)`` and ``stop`` (one callable for all,
+    or one per member). The members step their envs together and one batched gradient step serves
+    all members past their warm-up; a member that stopped is left out of every later step. A
+    checkpoint holds, for each member, a snapshot taken at that member's own first episode end
+    after every ``checkpoint_every`` of its steps, so members whose episodes end at different
+    steps resume exactly too. ``relabel`` sees the stacked (M, B, ·) batch.
+    """
+    if len(envs) != agent.members:
+        raise ValueError(f"train_population: {len(envs)} envs for a population of {agent.members} members")
+    stops = list(stop) if isinstance(stop, (list, tuple)) else [stop] * agent.members
+    return _train_loop(list(envs), agent, total_steps, agent.seeds, relabel=relabel, checkpoint_path=checkpoint_path,
+                       checkpoint_every=checkpoint_every, episode_info_keys=episode_info_keys, progress=progress,
+                       stop=stops)
+
+
+@dataclass
+class _Member:
+    """One learner's place in the loop: its env, counters, episodes and last checkpoint snapshot."""
+
+    env: gym.Env
+    space: gym.spaces.Box
+    seed: int
+    stop: Callable[[list[dict]], bool] | None
+    episodes: list[dict] = field(default_factory=list)
+    step: int = 0
+    episode: int = 0
+    snapshot: dict | None = None
+    live: bool = True
+    obs: Any = None
+    ep_return: float = 0.0
+    ep_length: int = 0
+
+
+def _train_loop(envs: list[gym.Env], agent: SAC, total_steps: int, seeds: Sequence[int], *,
+                relabel, checkpoint_path, checkpoint_every: int, episode_info_keys: Sequence[str],
+                progress: str | None, stop: list, extra_state: dict[str, Any] | None = None,
+                postfix: Callable[[], dict] | None = None) -> list[TrainResult]:
+    """The one SAC training loop, for one learner or a population (see :func:`train`)."""
     if total_steps < 0:
         raise ValueError(f"total_steps must be >= 0, got {total_steps!r}")
     if checkpoint_every < 1:
         raise ValueError(f"checkpoint_every must be >= 1, got {checkpoint_every!r}")
-    cfg = agent.config
     extra_state = extra_state or {}
-    episodes: list[dict] = []
-    step, episode = 0, 0
+    if extra_state and agent.members != 1:
+        raise ValueError("extra_state is checkpointed with a single learner's snapshot; use it with one member")
+    cfg = agent.config
+    members = []
+    for env, seed, st in zip(envs, seeds, stop):
+        space = check_box_action_space(env)
+        if space.shape != (agent.act_dim,):
+            raise ValueError(f"env action shape {space.shape} does not match agent act_dim={agent.act_dim}")
+        members.append(_Member(env, space, int(seed), st))
     checkpoint_path = Path(checkpoint_path) if checkpoint_path is not None else None
+
+    def snapshot(i: int, m: _Member) -> None:
+        m.snapshot = {"agent": agent.member_state_dict(i), "episodes": [dict(e) for e in m.episodes],
+                      "step": m.step, "episode": m.episode,
+                      "extra": {k: _clone_tree(o.state_dict()) for k, o in extra_state.items()}}
+
+    def save() -> None:
+        if checkpoint_path is not None:
+            save_torch(checkpoint_path, {"members": [m.snapshot for m in members]})
 
     if checkpoint_path is not None and checkpoint_path.exists():
         ck = load_torch(checkpoint_path, map_location=agent.device)
-        agent.load_state_dict(ck["agent"])
-        for name, obj in extra_state.items():
-            obj.load_state_dict(ck["extra"][name])
-        episodes, step, episode = list(ck["episodes"]), int(ck["step"]), int(ck["episode"])
+        if len(ck["members"]) != len(members):
+            raise ValueError(f"checkpoint {checkpoint_path} holds {len(ck['members'])} members, not {len(members)}")
+        for i, (m, snap) in enumerate(zip(members, ck["members"])):
+            if snap is None:
+                continue
+            agent.load_member_state_dict(i, snap["agent"])
+            for name, obj in extra_state.items():
+                obj.load_state_dict(snap["extra"][name])
+            m.episodes, m.step, m.episode, m.snapshot = list(snap["episodes"]), int(snap["step"]), int(snap["episode"]), snap
 
-    def save() -> None:
-        if checkpoint_path is None:
-            return
-        save_torch(checkpoint_path, {
-            "agent": agent.state_dict(),
-            "extra": {name: obj.state_dict() for name, obj in extra_state.items()},
-            "episodes": episodes, "step": step, "episode": episode,
-        })
+    def done(m: _Member) -> bool:
+        return m.step >= total_steps or (m.stop is not None and bool(m.episodes) and m.stop(m.episodes))
 
-    result = TrainResult(episodes=episodes, steps=step, updates=agent.num_updates)
-    if step >= total_steps or (stop is not None and episodes and stop(episodes)):
-        result.final_return = _final_return(episodes)
-        return result
-
+    results = [TrainResult(episodes=m.episodes, steps=m.step) for m in members]
+    for m in members:
+        m.live = not done(m)
+    if not any(m.live for m in members):  # a finished checkpoint: nothing to do
+        for i, (m, r) in enumerate(zip(members, results)):
+            r.updates = agent.member_updates[i] if isinstance(agent, PopulationSAC) else agent.num_updates
+            r.final_return = _final_return(m.episodes)
+        return results
     bar = None
-    if progress is not None:
+    if progress is not None and any(m.live for m in members):
         from tqdm.auto import tqdm
 
-        bar = tqdm(total=total_steps, initial=step, desc=progress, unit="step", dynamic_ncols=True)
+        bar = tqdm(total=total_steps * len(members), initial=sum(m.step for m in members), desc=progress,
+                   unit="step", dynamic_ncols=True)
 
     t_start = time.perf_counter()
-    t_first_update = None
-    updates_this_call = 0
-    step_at_start = step
-    next_checkpoint = (step // checkpoint_every + 1) * checkpoint_every
-    obs, _ = env.reset(seed=episode_seed(seed, episode))
-    ep_return, ep_length = 0.0, 0
+    t_first_update, compile_seconds, update_calls = None, 0.0, 0
+    steps_at_start = [m.step for m in members]
+    next_checkpoint = [(m.step // checkpoint_every + 1) * checkpoint_every for m in members]
+    for m in members:
+        if m.live:
+            m.obs, _ = m.env.reset(seed=episode_seed(m.seed, m.episode))
+    last_shown = 0
     try:
-        while step < total_steps:
-            a = agent.random_action() if step < cfg.learning_starts else agent.act(obs)
-            next_obs, reward, terminated, truncated, info = env.step(_to_env_action(a, space))
-            agent.buffer.add(obs, a, float(reward), next_obs, bool(terminated))
-            obs = next_obs
-            step += 1
-            ep_return += float(reward)
-            ep_length += 1
+        while any(m.live for m in members):
+            live = [i for i, m in enumerate(members) if m.live]
+            warm = [i for i in live if members[i].step < cfg.learning_starts]
+            acting = [i for i in live if members[i].step >= cfg.learning_starts]
+            actions = agent.random_actions(warm) if warm else None
+            if acting:
+                obs = np.stack([m.obs if m.obs is not None else np.zeros(agent.obs_dim) for m in members])
+                pol = agent.policy_actions(obs, acting)
+                actions = pol if actions is None else np.where(np.isin(np.arange(len(members)), acting)[:, None],
+                                                               pol, actions)
+            infos = {}
+            for i in live:
+                m = members[i]
+                a = actions[i]
+                next_obs, reward, terminated, truncated, info = m.env.step(_to_env_action(a, m.space))
+                agent.store(i, m.obs, a, float(reward), next_obs, bool(terminated))
+                m.obs = next_obs
+                m.step += 1
+                m.ep_return += float(reward)
+                m.ep_length += 1
+                infos[i] = (terminated or truncated, info)
 
-            if step > cfg.learning_starts:
+            learners = [i for i in live if members[i].step > cfg.learning_starts]
+            if learners:
                 for _ in range(cfg.updates_per_step):
-                    batch = agent.sample_batch()
-                    if relabel is not None:
-                        batch = relabel(batch)
                     if t_first_update is None:
                         t_first_update = time.perf_counter()
-                        agent.update(batch)
-                        result.compile_seconds = time.perf_counter() - t_first_update
+                        agent.learn(learners, relabel)
+                        compile_seconds = time.perf_counter() - t_first_update
                     else:
-                        agent.update(batch)
-                    updates_this_call += 1
+                        agent.learn(learners, relabel)
+                    update_calls += 1
 
-            if terminated or truncated:
-                ep = {"episode": episode, "step": step, "return": ep_return, "length": ep_length}
-                for k in episode_info_keys:
-                    v = info.get(k, 0)
-                    if isinstance(v, (bool, np.bool_)):
-                        ep[k] = int(v)
-                    elif isinstance(v, (int, float, np.number)):
-                        ep[k] = float(v)
-                    else:  # plain containers only, so the checkpoint loads with weights_only=True
-                        ep[k] = np.asarray(v).tolist()
-                episodes.append(ep)
-                episode += 1
-                if step >= next_checkpoint:
-                    save()
-                    next_checkpoint = (step // checkpoint_every + 1) * checkpoint_every
-                if stop is not None and stop(episodes):
-                    break
-                obs, _ = env.reset(seed=episode_seed(seed, episode))
-                ep_return, ep_length = 0.0, 0
+            for i in live:
+                m = members[i]
+                ended, info = infos[i]
+                if ended:
+                    ep = {"episode": m.episode, "step": m.step, "return": m.ep_return, "length": m.ep_length}
+                    for k in episode_info_keys:
+                        v = info.get(k, 0)
+                        if isinstance(v, (bool, np.bool_)):
+                            ep[k] = int(v)
+                        elif isinstance(v, (int, float, np.number)):
+                            ep[k] = float(v)
+                        else:  # plain containers only, so the checkpoint loads with weights_only=True
+                            ep[k] = np.asarray(v).tolist()
+                    m.episodes.append(ep)
+                    m.episode += 1
+                    if m.step >= next_checkpoint[i]:
+                        snapshot(i, m)
+                        save()
+                        next_checkpoint[i] = (m.step // checkpoint_every + 1) * checkpoint_every
+                    if m.stop is not None and m.stop(m.episodes):
+                        m.live = False
+                        continue
+                    m.obs, _ = m.env.reset(seed=episode_seed(m.seed, m.episode))
+                    m.ep_return, m.ep_length = 0.0, 0
+                if m.step >= total_steps:
+                    m.live = False
 
-            if bar is not None and (step % 1000 == 0 or step == total_steps):
-                bar.update(step - bar.n)
-                shown = {"ret10": f"{_final_return(episodes):.1f}", "alpha": f"{agent.alpha:.3g}"}
-                if postfix is not None:
-                    shown.update(postfix())
-                bar.set_postfix(shown, refresh=False)
+            if bar is not None:
+                n = sum(m.step for m in members)
+                if n - last_shown >= 1000 or not any(m.live for m in members):
+                    bar.update(n - bar.n)
+                    last_shown = n
+                    rets = [_final_return(m.episodes) for m in members if m.episodes]
+                    shown = {"ret10": f"{np.mean(rets):.1f}" if rets else "nan", "alpha": f"{agent.alpha:.3g}"}
+                    if len(members) > 1:
+                        shown["live"] = f"{sum(m.live for m in members)}/{len(members)}"
+                    if postfix is not None:
+                        shown.update(postfix())
+                    bar.set_postfix(shown, refresh=False)
+        for i, m in enumerate(members):
+            snapshot(i, m)
         save()
     finally:
         if bar is not None:
             bar.close()
 
     t_end = time.perf_counter()
-    result.steps, result.updates = step, agent.num_updates
-    result.seconds = t_end - t_start
-    result.steps_per_s = (step - step_at_start) / max(result.seconds, 1e-9)
-    if t_first_update is not None and updates_this_call > 1:
-        # exclude the first (compiling) update from the rate
-        result.updates_per_s = (updates_this_call - 1) / max(t_end - t_first_update - result.compile_seconds, 1e-9)
-    result.final_return = _final_return(episodes)
-    return result
+    seconds = t_end - t_start
+    rate = 0.0
+    if t_first_update is not None and update_calls > 1:  # exclude the first (compiling) update from the rate
+        rate = (update_calls - 1) / max(t_end - t_first_update - compile_seconds, 1e-9)
+    for i, (m, r) in enumerate(zip(members, results)):
+        r.steps, r.episodes = m.step, m.episodes
+        r.updates = agent.member_updates[i] if isinstance(agent, PopulationSAC) else agent.num_updates
+        r.seconds, r.compile_seconds, r.updates_per_s = seconds, compile_seconds, rate
+        r.steps_per_s = (m.step - steps_at_start[i]) / max(seconds, 1e-9)
+        r.final_return = _final_return(m.episodes)
+    return results
 
 
 # ----------------------------------------------------------------------------- command line

@@ -20,14 +20,14 @@ authors' (-1, 1) range for alpha and b.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Sequence
 
 import gymnasium as gym
 import numpy as np
 import torch
 
 from ist import envs
-from ist.sac import SAC, SACConfig, train
+from ist.sac import SAC, PopulationSAC, SACConfig, train_population
 
 METHODS = ("ist", "pst", "pss", "sac")
 
@@ -151,6 +151,7 @@ def sac_config(tp: dict, device: str, compile: bool = True) -> SACConfig:
         hidden_sizes=tuple(tp["hidden_sizes"]), policy_lr=tp["lr"], q_lr=tp["lr"], alpha_lr=tp["lr"],
         gamma=tp["gamma"], tau=tp["tau"], batch_size=tp["batch_size"], buffer_size=tp["buffer_size"],
         learning_starts=tp["learning_starts"], alpha=tp["alpha"], device=device, compile=compile,
+        dtype=tp.get("dtype", "float32"),
     )
 
 
@@ -174,30 +175,50 @@ def evaluate(env: gym.Env, agent: SAC, episodes: int, seed: int) -> list[dict]:
     return rows
 
 
-def run(method: str, family: str, geometry: dict, seed: int, tp: dict, *, skills_dir=None, diayn_dir=None,
-        device: str = "auto", compile: bool = True, checkpoint_path=None, progress: str | None = None) -> dict[str, Any]:
-    """One transfer run: ``tp['episodes']`` training episodes, then ``tp['eval_episodes']`` evaluation.
+def run_population(method: str, runs: Sequence[tuple[str, dict, int]], tp: dict, *, skills_dir=None, diayn_dir=None,
+                   device: str = "auto", compile: bool = True, checkpoint_path=None,
+                   progress: str | None = None) -> list[dict[str, Any]]:
+    """Several transfer runs of one method trained together, one :class:`ist.sac.PopulationSAC` member each.
 
-    Returns the agent, the per-episode training log, the evaluation log and the two success rates
-    (the paper's: successful training episodes / all training episodes; and the final policy's).
+    ``runs`` lists ``(family, geometry, seed)``; member ``i`` trains on its own env with seed
+    ``runs[i][2]`` exactly as a run alone would (up to float rounding): ``tp['episodes']``
+    training episodes, then ``tp['eval_episodes']`` deterministic evaluation episodes. Returns one
+    dict a run: the member as a one-learner agent, the per-episode training log, the evaluation
+    log and the two success rates (the paper's: successful training episodes / all training
+    episodes; and the final policy's).
     """
-    env = make_method_env(method, family, geometry, tp["max_steps"], skills_dir=skills_dir, diayn_dir=diayn_dir,
-                          device="cpu")
-    agent = SAC(env.observation_space.shape[0], env.action_space.shape[0], sac_config(tp, device, compile), seed=seed)
+    if not runs:
+        raise ValueError("run_population needs at least one (family, geometry, seed) run")
+    envs_ = [make_method_env(method, family, geometry, tp["max_steps"], skills_dir=skills_dir, diayn_dir=diayn_dir,
+                             device="cpu") for family, geometry, _ in runs]
+    dims = {(e.observation_space.shape[0], e.action_space.shape[0]) for e in envs_}
+    if len(dims) != 1:
+        raise ValueError(f"runs of one population need envs of one observation/action size, got {sorted(dims)}")
+    (obs_dim, act_dim), = dims
+    agent = PopulationSAC(obs_dim, act_dim, sac_config(tp, device, compile), seeds=[seed for *_, seed in runs])
     episodes = tp["episodes"]
-    result = train(env, agent, episodes * tp["max_steps"], seed=seed, checkpoint_path=checkpoint_path,
-                   checkpoint_every=tp["checkpoint_every"], episode_info_keys=("success",), progress=progress,
-                   stop=lambda eps: len(eps) >= episodes)
-    log = result.episodes[:episodes]
-    eval_rows = evaluate(env, agent, tp["eval_episodes"], seed=10_000 + seed)
-    env.close()
-    return {
-        "agent": agent, "episodes": log, "eval": eval_rows,
-        "success_rate": sum(e["success"] for e in log) / max(len(log), 1),
-        "eval_success_rate": (sum(e["success"] for e in eval_rows) / len(eval_rows)) if eval_rows else float("nan"),
-        "mean_return": float(np.mean([e["return"] for e in log])) if log else float("nan"),
-        "steps": result.steps, "updates_per_s": result.updates_per_s,
-    }
+    results = train_population(envs_, agent, episodes * tp["max_steps"], checkpoint_path=checkpoint_path,
+                               checkpoint_every=tp["checkpoint_every"], episode_info_keys=("success",),
+                               progress=progress, stop=lambda eps: len(eps) >= episodes)
+    out = []
+    for i, ((_, _, seed), env, result) in enumerate(zip(runs, envs_, results)):
+        member = agent.member(i)
+        log = result.episodes[:episodes]
+        eval_rows = evaluate(env, member, tp["eval_episodes"], seed=10_000 + seed)
+        env.close()
+        out.append({
+            "agent": member, "episodes": log, "eval": eval_rows,
+            "success_rate": sum(e["success"] for e in log) / max(len(log), 1),
+            "eval_success_rate": (sum(e["success"] for e in eval_rows) / len(eval_rows)) if eval_rows else float("nan"),
+            "mean_return": float(np.mean([e["return"] for e in log])) if log else float("nan"),
+            "steps": result.steps, "updates_per_s": result.updates_per_s, "members": len(runs),
+        })
+    return out
+
+
+def run(method: str, family: str, geometry: dict, seed: int, tp: dict, **kw: Any) -> dict[str, Any]:
+    """One transfer run alone (a population of one); keywords as :func:`run_population`."""
+    return run_population(method, [(family, geometry, seed)], tp, **kw)[0]
 
 
 def save_policy(path: str | Path, agent: SAC, method: str, family: str, geometry: dict, max_steps: int) -> None:

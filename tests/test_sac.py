@@ -328,7 +328,7 @@ def test_interrupted_and_resumed_run_equals_unbroken_run(tmp_path):
     for pa, pc in zip(a.actor.parameters(), c.actor.parameters()):
         assert torch.equal(pa, pc)
     ck = load_torch(tmp_path / "unbroken.pt")  # weights_only=True loads it
-    assert ck["step"] == 800 and len(ck["episodes"]) == 8
+    assert ck["members"][0]["step"] == 800 and len(ck["members"][0]["episodes"]) == 8
 
 
 def test_agent_state_dict_round_trip_through_weights_only_checkpoint(tmp_path):

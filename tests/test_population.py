@@ -1,0 +1,203 @@
+"""Tests of ist.sac.PopulationSAC: M learners in one process are M independent learners.
+
+Member i, given seed s, must follow the trajectory of ``SAC(seed=s)`` trained alone (up to float
+rounding: batched products round differently), also when members stop at different times, and
+a population resumed from a checkpoint must end where an unbroken one ends.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+from ist.io import load_torch
+from ist.sac import SAC, Adam, PopulationSAC, SACConfig, train, train_population
+
+DEVICES = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
+
+
+@pytest.fixture(autouse=True)
+def one_thread():
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
+def _close(a: torch.Tensor, b: torch.Tensor) -> None:
+    torch.testing.assert_close(a.cpu(), b.cpu(), rtol=1e-4, atol=1e-4)
+
+
+def _assert_same_learner(member: dict, solo: dict) -> None:
+    for key in ("actor", "qf", "qf_target"):
+        assert member[key].keys() == solo[key].keys()
+        for name in solo[key]:
+            _close(member[key][name], solo[key][name])
+    for key in ("actor_opt", "q_opt", "alpha_opt"):
+        for m, s in zip(member[key]["exp_avg"] + member[key]["exp_avg_sq"], solo[key]["exp_avg"] + solo[key]["exp_avg_sq"]):
+            torch.testing.assert_close(m.cpu(), s.cpu(), rtol=1e-3, atol=1e-6)
+        assert float(member[key]["steps"]) == float(solo[key]["steps"])
+    _close(member["log_alpha"], solo["log_alpha"])
+    assert member["num_updates"] == solo["num_updates"]
+    assert member["buffer"]["size"] == solo["buffer"]["size"]
+    _close(member["buffer"]["obs"], solo["buffer"]["obs"])
+    assert torch.equal(member["generator"], solo["generator"])  # the same random numbers were drawn
+    assert member["np_rng"] == solo["np_rng"]
+
+
+@pytest.mark.parametrize("device", DEVICES)
+def test_each_member_follows_its_solo_trajectory(device):
+    """M = 4 over up to 300 updates; two members stop early (after 2 and 1 episodes), one seed repeats."""
+    cfg = SACConfig(hidden_sizes=(64, 64), batch_size=64, learning_starts=100, buffer_size=2_000, compile=False,
+                    device=device)
+    seeds = [3, 5, 7, 3]
+    stops = [None, lambda e: len(e) >= 2, None, lambda e: len(e) >= 1]
+    pop = PopulationSAC(3, 1, cfg, seeds=seeds)
+    envs = [gym.make("Pendulum-v1", max_episode_steps=100) for _ in seeds]
+    results = train_population(envs, pop, 400, stop=stops)
+    assert [r.updates for r in results] == [300, 100, 300, 0]
+    assert [r.steps for r in results] == [400, 200, 400, 100]
+    for i, seed in enumerate(seeds):
+        solo = SAC(3, 1, cfg, seed=seed)
+        res = train(gym.make("Pendulum-v1", max_episode_steps=100), solo, 400, seed=seed, stop=stops[i])
+        _assert_same_learner(pop.member_state_dict(i), solo.state_dict())
+        assert [e["length"] for e in results[i].episodes] == [e["length"] for e in res.episodes]
+        np.testing.assert_allclose([e["return"] for e in results[i].episodes], [e["return"] for e in res.episodes],
+                                   rtol=1e-4)
+    # independent members really differ: seeds 3 and 5 end with different weights
+    assert not torch.allclose(pop.member_state_dict(0)["actor"]["mean.weight"],
+                              pop.member_state_dict(1)["actor"]["mean.weight"])
+
+
+def test_masked_adam_steps_only_the_chosen_members():
+    torch.manual_seed(0)
+    params = [torch.randn(3, 4, 5), torch.randn(3, 1, 5)]
+    grads = [torch.randn_like(p) for p in params]
+    ours = Adam([p.clone() for p in params], lr=1e-2, members=3)
+    refs = [torch.optim.Adam([p[i].clone().requires_grad_() for p in params], lr=1e-2) for i in range(3)]
+    mask = torch.tensor([True, False, True])
+    for step in range(3):
+        ours.step([g * (step + 1) for g in grads], mask)
+        for i in (0, 2):
+            for k, p in enumerate(refs[i].param_groups[0]["params"]):
+                p.grad = grads[k][i] * (step + 1)
+            refs[i].step()
+    for k, p in enumerate(params):
+        assert torch.equal(ours.params[k][1], p[1])  # left out: bit for bit unchanged
+        assert torch.equal(ours.exp_avg[k][1], torch.zeros_like(p[1]))
+        for i in (0, 2):
+            torch.testing.assert_close(ours.params[k][i], refs[i].param_groups[0]["params"][k].detach(),
+                                       rtol=1e-5, atol=1e-6)
+    assert ours.steps.tolist() == [3.0, 0.0, 3.0]
+
+
+def test_member_state_converts_to_and_from_a_solo_agent():
+    cfg = SACConfig(hidden_sizes=(16, 16), batch_size=8, buffer_size=100, compile=False, device="cpu")
+    pop = PopulationSAC(5, 2, cfg, seeds=[1, 2, 3])
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        for i in range(3):
+            pop.store(i, rng.normal(size=5), rng.uniform(-1, 1, 2), rng.normal(), rng.normal(size=5), False)
+    pop.update(members=[0, 2])
+    obs = rng.normal(size=(3, 5)).astype(np.float32)
+    acts = pop.act(obs, deterministic=True)
+    for i in range(3):
+        solo = pop.member(i)
+        np.testing.assert_allclose(solo.act(obs[i], deterministic=True), acts[i], rtol=1e-5, atol=1e-6)
+    # a solo learner written into member 1 makes member 1 act (and learn) like that learner
+    other = SAC(5, 2, cfg, seed=42)
+    pop.load_member_state_dict(1, other.state_dict())
+    np.testing.assert_allclose(pop.act(obs, deterministic=True)[1], other.act(obs[1], deterministic=True),
+                               rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(pop.act(obs, deterministic=True)[0], acts[0], rtol=0, atol=0)  # others untouched
+    assert pop.member(1).seed == 2 and pop.member_updates == [1, 0, 1]
+
+
+def _pop_resume_run(tmp_path, name, interrupt_at=None):
+    cfg = SACConfig(hidden_sizes=(16, 16), batch_size=32, learning_starts=120, buffer_size=600, compile=False,
+                    device="cpu")
+    lengths = [60, 100, 80]  # episode ends fall at different steps for each member
+
+    def stop_for(i):
+        def stop(episodes):
+            if interrupt_at is not None and (i, len(episodes)) == interrupt_at:
+                raise KeyboardInterrupt
+            return len(episodes) >= 6 if i == 2 else False
+        return stop
+
+    def make():
+        return (PopulationSAC(3, 1, cfg, seeds=[4, 5, 6]),
+                [gym.make("Pendulum-v1", max_episode_steps=n) for n in lengths])
+
+    agent, envs = make()
+    kw = dict(checkpoint_path=tmp_path / name, checkpoint_every=150, stop=[stop_for(i) for i in range(3)])
+    snapshot_steps = None
+    try:
+        res = train_population(envs, agent, 500, **kw)
+    except KeyboardInterrupt:
+        snapshot_steps = [m["step"] for m in load_torch(tmp_path / name)["members"]]
+        agent, envs = make()  # a fresh process would start like this
+        interrupt_at = None
+        res = train_population(envs, agent, 500, **kw)
+    return agent, res, snapshot_steps
+
+
+def test_interrupted_population_resumes_exactly(tmp_path):
+    a, ra, _ = _pop_resume_run(tmp_path, "unbroken.pt")
+    b, rb, snapshots = _pop_resume_run(tmp_path, "resumed.pt", interrupt_at=(1, 4))  # member 1's 4th episode end
+    # each member resumed from its own last episode end past 150 and 300 steps
+    assert snapshots == [300, 300, 320]
+    ck = load_torch(tmp_path / "unbroken.pt")
+    assert [m["step"] for m in ck["members"]] == [500, 500, 480]
+    for i in range(3):
+        assert ra[i].episodes == rb[i].episodes and ra[i].steps == rb[i].steps
+        ma, mb = a.member_state_dict(i), b.member_state_dict(i)
+        for key in ("actor", "qf", "qf_target"):
+            for name in ma[key]:
+                assert torch.equal(ma[key][name], mb[key][name]), (i, key, name)
+        assert torch.equal(ma["log_alpha"], mb["log_alpha"])
+
+
+def test_population_checks_its_inputs():
+    cfg = SACConfig(hidden_sizes=(8,), compile=False, device="cpu")
+    with pytest.raises(ValueError, match="at least one seed"):
+        PopulationSAC(3, 1, cfg, seeds=[])
+    pop = PopulationSAC(3, 1, cfg, seeds=[0, 1])
+    with pytest.raises(ValueError, match="2 members"):
+        train_population([gym.make("Pendulum-v1")], pop, 10)
+    with pytest.raises(ValueError, match="dtype must be one of float32 \\| bfloat16"):
+        SACConfig(dtype="float16")
+
+
+def _filled(cfg: SACConfig, seeds) -> PopulationSAC:
+    pop = PopulationSAC(5, 2, cfg, seeds=seeds)
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        for i in range(len(seeds)):
+            pop.store(i, rng.normal(size=5), rng.uniform(-1, 1, 2), rng.normal(), rng.normal(size=5), rng.random() < .1)
+    return pop
+
+
+def test_compiled_population_update_equals_eager():
+    base = dict(hidden_sizes=(16, 16), batch_size=32, buffer_size=500, device="cpu")
+    eager, compiled = (_filled(SACConfig(**base, compile=c), [0, 1]) for c in (False, True))
+    for members in ([0, 1], [1], [0, 1]):
+        oe, oc = eager.update(members=members), compiled.update(members=members)
+        for k in oe:
+            torch.testing.assert_close(oc[k], oe[k], rtol=1e-4, atol=1e-5)
+    for i in range(2):
+        me, mc = eager.member_state_dict(i), compiled.member_state_dict(i)
+        for name in me["actor"]:
+            torch.testing.assert_close(mc["actor"][name], me["actor"][name], rtol=1e-4, atol=1e-5)
+
+
+def test_bfloat16_update_rounds_the_products_but_stays_close():
+    base = dict(hidden_sizes=(64, 64), batch_size=64, buffer_size=500, compile=False, device="cpu")
+    f32, bf16 = (_filled(SACConfig(**base, dtype=d), [0, 1]) for d in ("float32", "bfloat16"))
+    o32, o16 = f32.update(), bf16.update()
+    assert not torch.equal(o32["q_mean"], o16["q_mean"])  # the products really ran in bf16
+    torch.testing.assert_close(o16["q_mean"], o32["q_mean"], rtol=0.05, atol=0.02)
+    torch.testing.assert_close(o16["q_loss"], o32["q_loss"], rtol=0.05, atol=0.02)
+    assert all(p.dtype == torch.float32 for p in bf16.actor.parameters())  # weights stay fp32
