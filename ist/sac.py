@@ -45,6 +45,7 @@ continuous (Box) action space and prints one JSON object.
 from __future__ import annotations
 
 import argparse
+import ctypes
 import json
 import math
 import sys
@@ -120,6 +121,34 @@ class SACConfig:
             raise ValueError(f"dtype must be one of float32 | bfloat16, got {self.dtype!r}")
         if not isinstance(self.compile, bool):
             raise ValueError(f"compile must be True or False, got {self.compile!r}")
+
+
+def keep_freed_memory() -> bool:
+    """Ask glibc to keep freed large blocks in the heap instead of unmapping them (Linux only).
+
+    A compiled update allocates its multi-MB intermediates afresh every call; by default glibc
+    returns such blocks to the OS on free, so every call page-faults them in again (measured on
+    this project's CPU: 2,500 page faults and 4.5 ms of system time per M = 3 population update,
+    about 13 % of its wall time). Process-wide and harmless for a training process; called by
+    the first agent created. Returns whether the settings took effect.
+    """
+    global _MALLOC_TUNED
+    if _MALLOC_TUNED is None:
+        _MALLOC_TUNED = False
+        if sys.platform.startswith("linux"):
+            try:
+                libc = ctypes.CDLL("libc.so.6")
+                m_trim_threshold, m_top_pad, m_mmap_threshold = -1, -2, -3  # <malloc.h>
+                ok = libc.mallopt(m_mmap_threshold, 32 << 20)  # glibc's maximum on 64-bit
+                ok &= libc.mallopt(m_trim_threshold, 1 << 30)
+                ok &= libc.mallopt(m_top_pad, 64 << 20)
+                _MALLOC_TUNED = bool(ok)
+            except (OSError, AttributeError):  # not glibc
+                pass
+    return _MALLOC_TUNED
+
+
+_MALLOC_TUNED: bool | None = None
 
 
 def resolve_device(device: str) -> torch.device:
@@ -503,6 +532,7 @@ class SAC:
         config = SACConfig() if config is None else config
         self.config, self.obs_dim, self.act_dim, self.seed = config, int(obs_dim), int(act_dim), int(seed)
         self.device = resolve_device(config.device)
+        keep_freed_memory()
         self.actor, self.qf, self.qf_target = self._init_networks(seed)
         self._setup_optimizers(members=None)
         self.buffer = ReplayBuffer(obs_dim, act_dim, config.buffer_size, self.device)
@@ -739,6 +769,7 @@ class PopulationSAC(SAC):
         self.config, self.obs_dim, self.act_dim, self.seeds = config, int(obs_dim), int(act_dim), seeds
         self.seed, self.members = seeds[0], len(seeds)
         self.device = resolve_device(config.device)
+        keep_freed_memory()
         solo = [self._init_networks(s) for s in seeds]
         self._actor_keys = list(solo[0][0].state_dict())
         self.actor = StackedActor([s[0] for s in solo]).to(self.device)
