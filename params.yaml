@@ -62,7 +62,7 @@ transfer:          # Sec. 5-6: IST, PST, PSS and SAC on the target envs (Table 1
   buffer_size: 100000
   learning_starts: 256   # one update a step after this many samples (authors' code)
   alpha: auto            # SAC temperature: auto (target entropy -|A|) or a fixed float
-  dtype: float32         # float32 | bfloat16: precision of the update's matrix products (README: "Population training")
+  dtype: bfloat16        # float32 | bfloat16 (autocast of the update's matrix products; same results within seed noise, README)
   checkpoint_every: 5000
   gifs: true             # Fig. 8: GIF and frame strip of the final IST policy per level
 

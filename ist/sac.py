@@ -31,6 +31,13 @@ Choices, where implementations differ:
 * terminations mask the bootstrap term; time-limit truncations bootstrap (``train`` stores
   ``terminated``, never ``truncated``).
 
+Populations: :class:`PopulationSAC` holds M independent learners (own weights, Adam state,
+temperature, buffer, generators and env) as stacked parameters, so one compiled update advances
+all M with batched products; member i follows ``SAC(seed=seeds[i])`` up to float rounding.
+:func:`train` (one learner) and :func:`train_population` (M) share one loop.
+``SACConfig.dtype = "bfloat16"`` runs the update's matrix products under bf16 autocast (AMX on
+this CPU); weights, optimizer state and losses stay fp32.
+
 Speed (benchmarks/README.md, 2-core CPU, obs 17 / act 6 / 2x256 / batch 256): the compiled
 update runs about 2x a CleanRL-style eager update, ``compile=False`` about 1.3x. The first
 compile of a given set of shapes takes about 35 s on 2 cores; torch's on-disk inductor cache
@@ -1073,6 +1080,9 @@ def _train_loop(envs: list[gym.Env], agent: SAC, total_steps: int, seeds: Sequen
 
     if checkpoint_path is not None and checkpoint_path.exists():
         ck = load_torch(checkpoint_path, map_location=agent.device)
+        if "members" not in ck:
+            raise ValueError(f"checkpoint {checkpoint_path} was written by an older ist.sac (no per-member "
+                             "snapshots); delete it to start this run over")
         if len(ck["members"]) != len(members):
             raise ValueError(f"checkpoint {checkpoint_path} holds {len(ck['members'])} members, not {len(members)}")
         for i, (m, snap) in enumerate(zip(members, ck["members"])):
@@ -1235,6 +1245,8 @@ def main(argv: Sequence[str] | None = None) -> dict:
     p.add_argument("--alpha", default="auto", type=_alpha_arg, help="'auto' or a fixed temperature, e.g. 0.1")
     p.add_argument("--target-entropy", type=float, default=None)
     p.add_argument("--no-compile", action="store_true", help="eager update (same numerics)")
+    p.add_argument("--dtype", default="float32", choices=["float32", "bfloat16"],
+                   help="precision of the update's matrix products (bfloat16 = autocast)")
     p.add_argument("--device", default="auto", help="auto | cpu | cuda")
     p.add_argument("--threads", type=int, default=None, help="torch.set_num_threads (default: torch's choice)")
     p.add_argument("--checkpoint", default=None, help="checkpoint file (resumed from if it exists)")
@@ -1246,7 +1258,8 @@ def main(argv: Sequence[str] | None = None) -> dict:
     cfg = SACConfig(hidden_sizes=tuple(args.hidden), policy_lr=args.policy_lr, q_lr=args.q_lr, gamma=args.gamma,
                     tau=args.tau, batch_size=args.batch_size, buffer_size=args.buffer_size,
                     learning_starts=args.learning_starts, updates_per_step=args.updates_per_step, alpha=args.alpha,
-                    target_entropy=args.target_entropy, compile=not args.no_compile, device=args.device)
+                    target_entropy=args.target_entropy, compile=not args.no_compile, device=args.device,
+                    dtype=args.dtype)
     env = gym.make(args.env_id)
     try:
         check_box_action_space(env)
@@ -1261,7 +1274,8 @@ def main(argv: Sequence[str] | None = None) -> dict:
     out = {"env_id": args.env_id, "seed": args.seed, "steps": res.steps, "episodes": len(res.episodes),
            "final_return": res.final_return, "updates": res.updates, "updates_per_s": res.updates_per_s,
            "steps_per_s": res.steps_per_s, "seconds": res.seconds, "compile_seconds": res.compile_seconds,
-           "compile": cfg.compile, "device": str(agent.device), "threads": torch.get_num_threads()}
+           "compile": cfg.compile, "dtype": cfg.dtype, "device": str(agent.device),
+           "threads": torch.get_num_threads()}
     if args.json:
         print(json.dumps(out))
     else:

@@ -15,6 +15,9 @@ only in what the policy's output means, which is a Gymnasium wrapper around the 
 
 The policy's output is in (-1, 1) because the SAC policy is tanh-squashed, which is exactly the
 authors' (-1, 1) range for alpha and b.
+
+:func:`run_population` trains several runs of one method (its levels x seeds) at once as the
+members of one ``ist.sac.PopulationSAC``; each member is the run it would be alone.
 """
 
 from __future__ import annotations

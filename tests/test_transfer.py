@@ -67,3 +67,22 @@ def test_skill_noise_is_reseeded_per_episode():
     env.close()
     assert not np.allclose(runs[0][0], a1)  # stochastic differs from the mean action
     np.testing.assert_allclose(a1, a2, atol=0.05)  # the means differ only through the state
+
+
+def test_runs_trained_as_one_population_match_runs_alone():
+    from ist.transfer import run, run_population
+
+    tp = {"episodes": 2, "eval_episodes": 1, "max_steps": 30, "hidden_sizes": [32, 32], "lr": 1e-3, "gamma": 0.99,
+          "tau": 0.02, "batch_size": 16, "buffer_size": 200, "learning_starts": 20, "alpha": "auto",
+          "checkpoint_every": 1000, "dtype": "float32"}
+    plan = [("hch", {"d": 2.2, "h": 0.3}, 0), ("hcu", {"h": 0.25}, 1)]
+    together = run_population("sac", plan, tp, device="cpu", compile=False)
+    for (family, geometry, seed), r in zip(plan, together):
+        alone = run("sac", family, geometry, seed, tp, device="cpu", compile=False)
+        assert r["members"] == 2 and alone["members"] == 1
+        assert [e["length"] for e in r["episodes"]] == [e["length"] for e in alone["episodes"]] == [30, 30]
+        np.testing.assert_allclose([e["return"] for e in r["episodes"]], [e["return"] for e in alone["episodes"]],
+                                   rtol=1e-4, atol=1e-4)
+        np.testing.assert_allclose(r["eval"][0]["return"], alone["eval"][0]["return"], rtol=1e-4, atol=1e-4)
+        for name, p in alone["agent"].actor.state_dict().items():
+            torch.testing.assert_close(r["agent"].actor.state_dict()[name], p, rtol=1e-4, atol=1e-4)
