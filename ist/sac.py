@@ -39,7 +39,10 @@ all M with batched products; member i follows ``SAC(seed=seeds[i])`` up to float
 this CPU); weights, optimizer state and losses stay fp32.
 
 Speed (benchmarks/README.md, 2-core CPU, obs 17 / act 6 / 2x256 / batch 256): the compiled
-update runs about 2x a CleanRL-style eager update, ``compile=False`` about 1.3x. The first
+update runs about 2.2x a CleanRL-style eager update, ``compile=False`` about 1.3x; a population
+of 8 about 2.4x in member-updates per second (fp32) and 5.3x (bf16). The update is bound by
+its products and by memory traffic (Adam reads and writes 16 bytes a parameter a step), not by
+dispatch, so stacking learners gains little in fp32 and most through bf16 products. The first
 compile of a given set of shapes takes about 35 s on 2 cores; torch's on-disk inductor cache
 brings later compiles of the same shapes down to about 5 s. Threads: this module never calls
 ``torch.set_num_threads``; on a CPU shared with other busy processes use 1 thread (2 threads
@@ -196,6 +199,27 @@ class ReplayBuffer:
         self.terminated = torch.zeros(capacity, **kw)
         self.ptr = 0  # next slot to write
         self.size = 0  # filled slots
+
+    @classmethod
+    def stacked(cls, members: int, obs_dim: int, act_dim: int, capacity: int,
+                device: str | torch.device = "cpu") -> tuple[list["ReplayBuffer"], dict[str, torch.Tensor]]:
+        """``members`` independent buffers whose tensors are rows of shared (members, capacity, ·) storage.
+
+        Each buffer behaves as a ReplayBuffer of its own; the storage lets a population gather
+        all its members' batches with one indexing op per field.
+        """
+        kw = dict(dtype=torch.float32, device=torch.device(device))
+        dims = {"obs": (obs_dim,), "act": (act_dim,), "rew": (), "next_obs": (obs_dim,), "terminated": ()}
+        storage = {k: torch.zeros(members, capacity, *d, **kw) for k, d in dims.items()}
+        buffers = []
+        for i in range(members):
+            b = cls.__new__(cls)
+            b.obs_dim, b.act_dim, b.capacity, b.device = int(obs_dim), int(act_dim), int(capacity), torch.device(device)
+            for k, t in storage.items():
+                setattr(b, k, t[i])
+            b.ptr = b.size = 0
+            buffers.append(b)
+        return buffers, storage
 
     def __len__(self) -> int:
         return self.size
@@ -707,7 +731,7 @@ class SAC:
                 for t, o in zip(self._target_params, self._online_params):
                     t.copy_(torch.where(_per_member(mask, t), torch.lerp(t, o, cfg.tau), t))
 
-        members = obs.shape[:-2]  # () alone, (M,) for a population: losses come back per member
+        members = obs.shape[:-2]  # () alone, (M,) for a population: losses are member means
         scale = 1.0 / obs.shape[0] if members else 1.0
         return {
             "q_loss": q_loss.detach() * scale,
@@ -784,7 +808,8 @@ class PopulationSAC(SAC):
         self.qf_target = TwinQ.stack([s[2] for s in solo]).to(self.device)
         self.qf_target.requires_grad_(False)
         self._setup_optimizers(members=self.members)
-        self.buffers = [ReplayBuffer(obs_dim, act_dim, config.buffer_size, self.device) for _ in seeds]
+        self.buffers, self._storage = ReplayBuffer.stacked(self.members, obs_dim, act_dim, config.buffer_size,
+                                                           self.device)
         self.generators = [torch.Generator(device=self.device).manual_seed(s) for s in seeds]
         self.np_rngs = [np.random.default_rng(s) for s in seeds]
         self.member_updates = [0] * self.members
@@ -825,15 +850,17 @@ class PopulationSAC(SAC):
     # -- learning
 
     def sample_batch(self, members: Sequence[int] | None = None) -> Batch:
-        """A (M, B, ·) batch: each listed member's from its buffer and generator, zeros for the rest."""
+        """A (M, B, ·) batch: each listed member's from its buffer and generator, slot 0 for the rest."""
         members = range(self.members) if members is None else members
         B = self.config.batch_size
-        rows: list[Batch | None] = [None] * self.members
-        for i in members:
-            rows[i] = self.buffers[i].sample(B, self.generators[i])
-        empty = Batch(*(torch.zeros(B, *s, device=self.device)
-                        for s in ((self.obs_dim,), (self.act_dim,), (), (self.obs_dim,), ())))
-        return Batch(*(torch.stack(f) for f in zip(*(r if r is not None else empty for r in rows))))
+        idx = torch.zeros(self.members, B, dtype=torch.long, device=self.device)
+        for i in members:  # the draw ReplayBuffer.sample makes, from the member's own generator
+            size = self.buffers[i].size
+            if size == 0:
+                raise ValueError(f"cannot sample from member {i}'s empty ReplayBuffer")
+            idx[i] = torch.randint(0, size, (B,), generator=self.generators[i], device=self.device)
+        rows = torch.arange(self.members, device=self.device).unsqueeze(1)
+        return Batch(*(self._storage[k][rows, idx] for k in ("obs", "act", "rew", "next_obs", "terminated")))
 
     def learn(self, members: Sequence[int], relabel: Callable[[Batch], Batch] | None = None) -> None:
         batch = self.sample_batch(members)

@@ -18,12 +18,7 @@ from ist.sac import SAC, Adam, PopulationSAC, SACConfig, train, train_population
 DEVICES = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+pytestmark = pytest.mark.usefixtures("one_thread")  # tests/conftest.py
 
 
 def _close(a: torch.Tensor, b: torch.Tensor) -> None:

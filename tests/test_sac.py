@@ -26,13 +26,7 @@ from ist.sac import (
     train,
 )
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    """Small networks run fastest on one thread, and neighbours on a shared CPU cannot stall it."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+pytestmark = pytest.mark.usefixtures("one_thread")  # tests/conftest.py
 
 
 SMALL = dict(hidden_sizes=(32, 32), batch_size=64, buffer_size=5_000, compile=False, device="cpu")
