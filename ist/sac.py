@@ -186,19 +186,27 @@ class Batch(NamedTuple):
 class ReplayBuffer:
     """A ring buffer of preallocated float32 tensors (no Python lists of transitions)."""
 
-    def __init__(self, obs_dim: int, act_dim: int, capacity: int, device: str | torch.device = "cpu") -> None:
+    FIELDS = ("obs", "act", "rew", "next_obs", "terminated")
+
+    def __init__(self, obs_dim: int, act_dim: int, capacity: int, device: str | torch.device = "cpu",
+                 storage: dict[str, torch.Tensor] | None = None) -> None:
         if capacity < 1:
             raise ValueError(f"capacity must be >= 1, got {capacity!r}")
         self.obs_dim, self.act_dim, self.capacity = int(obs_dim), int(act_dim), int(capacity)
         self.device = torch.device(device)
-        kw = dict(dtype=torch.float32, device=self.device)
-        self.obs = torch.zeros(capacity, obs_dim, **kw)
-        self.act = torch.zeros(capacity, act_dim, **kw)
-        self.rew = torch.zeros(capacity, **kw)
-        self.next_obs = torch.zeros(capacity, obs_dim, **kw)
-        self.terminated = torch.zeros(capacity, **kw)
+        if storage is None:
+            storage = self.allocate((), obs_dim, act_dim, capacity, self.device)
+        self.obs, self.act, self.rew, self.next_obs, self.terminated = (storage[k] for k in self.FIELDS)
         self.ptr = 0  # next slot to write
         self.size = 0  # filled slots
+
+    @classmethod
+    def allocate(cls, lead: tuple[int, ...], obs_dim: int, act_dim: int, capacity: int,
+                 device: str | torch.device) -> dict[str, torch.Tensor]:
+        """Zeroed float32 tensors for every field, each of shape ``(*lead, capacity, ·)``."""
+        dims = {"obs": (obs_dim,), "act": (act_dim,), "rew": (), "next_obs": (obs_dim,), "terminated": ()}
+        return {k: torch.zeros(*lead, capacity, *dims[k], dtype=torch.float32, device=torch.device(device))
+                for k in cls.FIELDS}
 
     @classmethod
     def stacked(cls, members: int, obs_dim: int, act_dim: int, capacity: int,
@@ -208,17 +216,9 @@ class ReplayBuffer:
         Each buffer behaves as a ReplayBuffer of its own; the storage lets a population gather
         all its members' batches with one indexing op per field.
         """
-        kw = dict(dtype=torch.float32, device=torch.device(device))
-        dims = {"obs": (obs_dim,), "act": (act_dim,), "rew": (), "next_obs": (obs_dim,), "terminated": ()}
-        storage = {k: torch.zeros(members, capacity, *d, **kw) for k, d in dims.items()}
-        buffers = []
-        for i in range(members):
-            b = cls.__new__(cls)
-            b.obs_dim, b.act_dim, b.capacity, b.device = int(obs_dim), int(act_dim), int(capacity), torch.device(device)
-            for k, t in storage.items():
-                setattr(b, k, t[i])
-            b.ptr = b.size = 0
-            buffers.append(b)
+        storage = cls.allocate((members,), obs_dim, act_dim, capacity, device)
+        buffers = [cls(obs_dim, act_dim, capacity, device, storage={k: t[i] for k, t in storage.items()})
+                   for i in range(members)]
         return buffers, storage
 
     def __len__(self) -> int:
@@ -255,7 +255,7 @@ class ReplayBuffer:
         if int(d["capacity"]) != self.capacity:
             raise ValueError(f"buffer capacity mismatch: checkpoint {d['capacity']}, buffer {self.capacity}")
         n = int(d["size"])
-        for k in ("obs", "act", "rew", "next_obs", "terminated"):
+        for k in self.FIELDS:
             getattr(self, k)[:n] = d[k].to(self.device)
         self.ptr, self.size = int(d["ptr"]), n
 
@@ -655,6 +655,11 @@ class SAC:
     def load_member_state_dict(self, i: int, d: dict[str, Any]) -> None:
         self.load_state_dict(d)
 
+    @property
+    def member_updates(self) -> list[int]:
+        """Gradient steps each member has taken (one learner: ``[num_updates]``)."""
+        return [self.num_updates]
+
     # -- learning
 
     def sample_batch(self) -> Batch:
@@ -812,7 +817,7 @@ class PopulationSAC(SAC):
                                                            self.device)
         self.generators = [torch.Generator(device=self.device).manual_seed(s) for s in seeds]
         self.np_rngs = [np.random.default_rng(s) for s in seeds]
-        self.member_updates = [0] * self.members
+        self._member_updates = [0] * self.members
         self.num_updates = 0  # population steps (each advances the members it lists)
         self._all = torch.ones(self.members, dtype=torch.bool, device=self.device)
         self._update_fn = torch.compile(self._update_step) if config.compile else self._update_step
@@ -860,7 +865,7 @@ class PopulationSAC(SAC):
                 raise ValueError(f"cannot sample from member {i}'s empty ReplayBuffer")
             idx[i] = torch.randint(0, size, (B,), generator=self.generators[i], device=self.device)
         rows = torch.arange(self.members, device=self.device).unsqueeze(1)
-        return Batch(*(self._storage[k][rows, idx] for k in ("obs", "act", "rew", "next_obs", "terminated")))
+        return Batch(*(self._storage[k][rows, idx] for k in ReplayBuffer.FIELDS))
 
     def learn(self, members: Sequence[int], relabel: Callable[[Batch], Batch] | None = None) -> None:
         batch = self.sample_batch(members)
@@ -880,7 +885,7 @@ class PopulationSAC(SAC):
         out = self._call_update(batch, noise[0], noise[1], mask)
         self.num_updates += 1
         for i in members:
-            self.member_updates[i] += 1
+            self._member_updates[i] += 1
         return out
 
     # -- one member in the one-learner layout
@@ -905,7 +910,7 @@ class PopulationSAC(SAC):
             "buffer": self.buffers[i].state_dict(),
             "generator": self.generators[i].get_state(),
             "np_rng": _np_rng_state(self.np_rngs[i]),
-            "num_updates": self.member_updates[i],
+            "num_updates": self._member_updates[i],
         }
 
     def load_member_state_dict(self, i: int, d: dict[str, Any]) -> None:
@@ -931,7 +936,11 @@ class PopulationSAC(SAC):
         self.buffers[i].load_state_dict(d["buffer"])
         self.generators[i].set_state(d["generator"].cpu())
         _np_rng_load(self.np_rngs[i], d["np_rng"])
-        self.member_updates[i] = int(d["num_updates"])
+        self._member_updates[i] = int(d["num_updates"])
+
+    @property
+    def member_updates(self) -> list[int]:
+        return list(self._member_updates)
 
     def member(self, i: int) -> SAC:
         """Member ``i`` as a one-learner :class:`SAC` (eager; a copy, later training does not change it)."""
@@ -1096,14 +1105,16 @@ def _train_loop(envs: list[gym.Env], agent: SAC, total_steps: int, seeds: Sequen
         members.append(_Member(env, space, int(seed), st))
     checkpoint_path = Path(checkpoint_path) if checkpoint_path is not None else None
 
-    def snapshot(i: int, m: _Member) -> None:
-        m.snapshot = {"agent": agent.member_state_dict(i), "episodes": [dict(e) for e in m.episodes],
-                      "step": m.step, "episode": m.episode,
-                      "extra": {k: _clone_tree(o.state_dict()) for k, o in extra_state.items()}}
-
-    def save() -> None:
-        if checkpoint_path is not None:
-            save_torch(checkpoint_path, {"members": [m.snapshot for m in members]})
+    def checkpoint(which: Sequence[int]) -> None:
+        """Snapshot the members in ``which`` (deep copies) and write every member's latest snapshot."""
+        if checkpoint_path is None:
+            return
+        for i in which:
+            m = members[i]
+            m.snapshot = {"agent": agent.member_state_dict(i), "episodes": [dict(e) for e in m.episodes],
+                          "step": m.step, "episode": m.episode,
+                          "extra": {k: _clone_tree(o.state_dict()) for k, o in extra_state.items()}}
+        save_torch(checkpoint_path, {"members": [m.snapshot for m in members]})
 
     if checkpoint_path is not None and checkpoint_path.exists():
         ck = load_torch(checkpoint_path, map_location=agent.device)
@@ -1128,11 +1139,11 @@ def _train_loop(envs: list[gym.Env], agent: SAC, total_steps: int, seeds: Sequen
         m.live = not done(m)
     if not any(m.live for m in members):  # a finished checkpoint: nothing to do
         for i, (m, r) in enumerate(zip(members, results)):
-            r.updates = agent.member_updates[i] if isinstance(agent, PopulationSAC) else agent.num_updates
+            r.updates = agent.member_updates[i]
             r.final_return = _final_return(m.episodes)
         return results
     bar = None
-    if progress is not None and any(m.live for m in members):
+    if progress is not None:
         from tqdm.auto import tqdm
 
         bar = tqdm(total=total_steps * len(members), initial=sum(m.step for m in members), desc=progress,
@@ -1196,8 +1207,7 @@ def _train_loop(envs: list[gym.Env], agent: SAC, total_steps: int, seeds: Sequen
                     m.episodes.append(ep)
                     m.episode += 1
                     if m.step >= next_checkpoint[i]:
-                        snapshot(i, m)
-                        save()
+                        checkpoint([i])
                         next_checkpoint[i] = (m.step // checkpoint_every + 1) * checkpoint_every
                     if m.stop is not None and m.stop(m.episodes):
                         m.live = False
@@ -1219,9 +1229,7 @@ def _train_loop(envs: list[gym.Env], agent: SAC, total_steps: int, seeds: Sequen
                     if postfix is not None:
                         shown.update(postfix())
                     bar.set_postfix(shown, refresh=False)
-        for i, m in enumerate(members):
-            snapshot(i, m)
-        save()
+        checkpoint(range(len(members)))
     finally:
         if bar is not None:
             bar.close()
@@ -1233,7 +1241,7 @@ def _train_loop(envs: list[gym.Env], agent: SAC, total_steps: int, seeds: Sequen
         rate = (update_calls - 1) / max(t_end - t_first_update - compile_seconds, 1e-9)
     for i, (m, r) in enumerate(zip(members, results)):
         r.steps, r.episodes = m.step, m.episodes
-        r.updates = agent.member_updates[i] if isinstance(agent, PopulationSAC) else agent.num_updates
+        r.updates = agent.member_updates[i]
         r.seconds, r.compile_seconds, r.updates_per_s = seconds, compile_seconds, rate
         r.steps_per_s = (m.step - steps_at_start[i]) / max(seconds, 1e-9)
         r.final_return = _final_return(m.episodes)
