@@ -1,8 +1,8 @@
-"""``python -m ist.sac ENV_ID --steps N --seed S --json``."""
+"""``python -m ist.sac ENV_ID --steps N --seed S --json``: see :func:`ist.sac.cli.main`."""
 
 import sys
 
-from ist.sac.agent import main
+from ist.sac.cli import main
 
 try:
     main()

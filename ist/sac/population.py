@@ -1,0 +1,193 @@
+"""M independent SAC learners trained as one: :class:`PopulationSAC`."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from typing import Any, Callable, Sequence
+
+import numpy as np
+import torch
+
+from ist.sac.agent import SAC, _np_rng_load, _np_rng_state
+from ist.sac.buffer import Batch, ReplayBuffer
+from ist.sac.config import SACConfig, keep_freed_memory, resolve_device
+from ist.sac.nets import StackedActor, TwinQ
+from ist.sac.optim import Adam
+
+
+class PopulationSAC(SAC):
+    """M independent SAC learners advanced together: stacked weights, one batched, compiled update.
+
+    Member ``i`` has its own weights, Adam moments and step count, temperature, replay buffer,
+    ``torch.Generator`` and numpy generator, all as ``SAC(obs_dim, act_dim, config, seed=seeds[i])``
+    would have them, and it draws its random numbers in the same order. Its trajectory is
+    therefore the one-learner trajectory up to float rounding (batched products round
+    differently from single ones); ``tests/test_population.py`` shows it for M = 4.
+
+    What is shared is only the arithmetic: the M actors are one :class:`StackedActor`, the M twin
+    critics one stacked :class:`TwinQ` (``(M, 2, in, out)`` weights), so each layer of the update is
+    one batched product for all members and ``torch.compile`` fuses the rest. A member can be
+    left out of a step (``learn(members)``): it is computed but not applied.
+    """
+
+    def __init__(self, obs_dim: int, act_dim: int, config: SACConfig | None = None,
+                 seeds: Sequence[int] = (0,)) -> None:
+        config = SACConfig() if config is None else config
+        seeds = [int(s) for s in seeds]
+        if len(seeds) < 1:
+            raise ValueError("PopulationSAC needs at least one seed (one member per seed)")
+        self.config, self.obs_dim, self.act_dim, self.seeds = config, int(obs_dim), int(act_dim), seeds
+        self.seed, self.members = seeds[0], len(seeds)
+        self.device = resolve_device(config.device)
+        keep_freed_memory()
+        solo = [self._init_networks(s) for s in seeds]
+        self._actor_keys = list(solo[0][0].state_dict())
+        self.actor = StackedActor([s[0] for s in solo]).to(self.device)
+        self.qf = TwinQ.stack([s[1] for s in solo]).to(self.device)
+        self.qf_target = TwinQ.stack([s[2] for s in solo]).to(self.device)
+        self.qf_target.requires_grad_(False)
+        self._setup_optimizers(members=self.members)
+        self.buffers, self._storage = ReplayBuffer.stacked(self.members, obs_dim, act_dim, config.buffer_size,
+                                                           self.device)
+        self.generators = [torch.Generator(device=self.device).manual_seed(s) for s in seeds]
+        self.np_rngs = [np.random.default_rng(s) for s in seeds]
+        self._member_updates = [0] * self.members
+        self.num_updates = 0  # population steps (each advances the members it lists)
+        self._all = torch.ones(self.members, dtype=torch.bool, device=self.device)
+        self._update_fn = torch.compile(self._update_step) if config.compile else self._update_step
+
+    # -- acting
+
+    @torch.no_grad()
+    def act(self, obs: np.ndarray, deterministic: bool = False, members: Sequence[int] | None = None) -> np.ndarray:
+        """Actions (M, act_dim) for obs (M, obs_dim), each member acting on its row.
+
+        Stochastic actions draw noise from the generators of ``members`` only (default: all);
+        rows of other members are their deterministic actions.
+        """
+        o = torch.as_tensor(np.asarray(obs, dtype=np.float32), device=self.device).reshape(self.members, 1, -1)
+        mean, log_std = self.actor(o)
+        u = mean.clone()
+        if not deterministic:
+            for i in range(self.members) if members is None else members:
+                noise = torch.randn(mean.shape[1:], generator=self.generators[i], device=self.device)
+                u[i] = mean[i] + log_std[i].exp() * noise
+        return torch.tanh(u)[:, 0].cpu().numpy()
+
+    def policy_actions(self, obs: np.ndarray, members: Sequence[int]) -> np.ndarray:
+        return self.act(obs, members=members)
+
+    def random_actions(self, members: Sequence[int]) -> np.ndarray:
+        out = np.zeros((self.members, self.act_dim), dtype=np.float32)
+        for i in members:
+            out[i] = self.np_rngs[i].uniform(-1.0, 1.0, self.act_dim).astype(np.float32)
+        return out
+
+    def store(self, i: int, obs, act, rew, next_obs, terminated) -> None:
+        self.buffers[i].add(obs, act, rew, next_obs, terminated)
+
+    # -- learning
+
+    def sample_batch(self, members: Sequence[int] | None = None) -> Batch:
+        """A (M, B, ·) batch: each listed member's from its buffer and generator, slot 0 for the rest."""
+        members = range(self.members) if members is None else members
+        B = self.config.batch_size
+        idx = torch.zeros(self.members, B, dtype=torch.long, device=self.device)
+        for i in members:  # the draw ReplayBuffer.sample makes, from the member's own generator
+            size = self.buffers[i].size
+            if size == 0:
+                raise ValueError(f"cannot sample from member {i}'s empty ReplayBuffer")
+            idx[i] = torch.randint(0, size, (B,), generator=self.generators[i], device=self.device)
+        rows = torch.arange(self.members, device=self.device).unsqueeze(1)
+        return Batch(*(self._storage[k][rows, idx] for k in ReplayBuffer.FIELDS))
+
+    def learn(self, members: Sequence[int], relabel: Callable[[Batch], Batch] | None = None) -> None:
+        batch = self.sample_batch(members)
+        self.update(relabel(batch) if relabel is not None else batch, members)
+
+    def update(self, batch: Batch | None = None, members: Sequence[int] | None = None) -> dict[str, torch.Tensor]:
+        """One step of the listed members (default: all), on ``batch`` (M, B, ·) or on fresh samples."""
+        members = list(range(self.members)) if members is None else list(members)
+        batch = self.sample_batch(members) if batch is None else Batch(*(t.detach() for t in batch))
+        shape = batch.obs.shape[1:-1] + (self.act_dim,)
+        noise = torch.zeros(2, self.members, *shape, device=self.device)
+        for i in members:  # the order one learner draws them in: next-action noise, then policy noise
+            for k in range(2):
+                noise[k, i] = torch.randn(shape, generator=self.generators[i], device=self.device)
+        mask = self._all if len(members) == self.members else torch.zeros_like(self._all).index_fill_(
+            0, torch.as_tensor(members, dtype=torch.long, device=self.device), True)
+        out = self._call_update(batch, noise[0], noise[1], mask)
+        self.num_updates += 1
+        for i in members:
+            self._member_updates[i] += 1
+        return out
+
+    # -- one member in the one-learner layout
+
+    def member_state_dict(self, i: int) -> dict[str, Any]:
+        """Member ``i``'s state exactly as :meth:`SAC.state_dict` lays it out (loadable into a ``SAC``)."""
+        sa = self.actor
+        actor_params = list(sa.parameters())
+
+        def opt(o: Adam, actor: bool) -> dict[str, Any]:
+            pick = (lambda ts: sa.member_tensors(ts, i)) if actor else (lambda ts: [t[i].clone() for t in ts])
+            return {"exp_avg": pick(o.exp_avg), "exp_avg_sq": pick(o.exp_avg_sq), "steps": o.steps[i].clone(),
+                    "lr": o.lr, "betas": list(o.betas), "eps": o.eps}
+
+        twin = lambda m: {k: v[i].detach().clone() for k, v in m.state_dict().items()}  # noqa: E731
+        return {
+            "actor": dict(zip(self._actor_keys, sa.member_tensors([p.detach() for p in actor_params], i))),
+            "qf": twin(self.qf), "qf_target": twin(self.qf_target),
+            "actor_opt": opt(self.actor_opt, True), "q_opt": opt(self.q_opt, False),
+            "alpha_opt": opt(self.alpha_opt, False) if self.alpha_opt is not None else {},
+            "log_alpha": self.log_alpha.detach()[i].clone(),
+            "buffer": self.buffers[i].state_dict(),
+            "generator": self.generators[i].get_state(),
+            "np_rng": _np_rng_state(self.np_rngs[i]),
+            "num_updates": self._member_updates[i],
+        }
+
+    def load_member_state_dict(self, i: int, d: dict[str, Any]) -> None:
+        """Write a one-learner state (from :meth:`member_state_dict` or :meth:`SAC.state_dict`) into member ``i``."""
+        sa = self.actor
+        with torch.no_grad():
+            sa.set_member_tensors(list(sa.parameters()), i, [d["actor"][k] for k in self._actor_keys])
+            for mod, key in ((self.qf, "qf"), (self.qf_target, "qf_target")):
+                for name, t in mod.state_dict().items():
+                    t[i].copy_(d[key][name])
+            for o, key, actor in ((self.actor_opt, "actor_opt", True), (self.q_opt, "q_opt", False),
+                                  (self.alpha_opt, "alpha_opt", False)):
+                if o is None:
+                    continue
+                for mine, theirs in ((o.exp_avg, d[key]["exp_avg"]), (o.exp_avg_sq, d[key]["exp_avg_sq"])):
+                    if actor:
+                        sa.set_member_tensors(mine, i, theirs)
+                    else:
+                        for t, s in zip(mine, theirs):
+                            t[i].copy_(s)
+                o.steps[i] = d[key]["steps"]
+            self.log_alpha[i] = d["log_alpha"]
+        self.buffers[i].load_state_dict(d["buffer"])
+        self.generators[i].set_state(d["generator"].cpu())
+        _np_rng_load(self.np_rngs[i], d["np_rng"])
+        self._member_updates[i] = int(d["num_updates"])
+
+    @property
+    def member_updates(self) -> list[int]:
+        return list(self._member_updates)
+
+    def member(self, i: int) -> SAC:
+        """Member ``i`` as a one-learner :class:`SAC` (eager; a copy, later training does not change it)."""
+        solo = SAC(self.obs_dim, self.act_dim, replace(self.config, compile=False), seed=self.seeds[i])
+        solo.load_state_dict(self.member_state_dict(i))
+        return solo
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"members": [self.member_state_dict(i) for i in range(self.members)], "num_updates": self.num_updates}
+
+    def load_state_dict(self, d: dict[str, Any]) -> None:
+        if len(d["members"]) != self.members:
+            raise ValueError(f"checkpoint has {len(d['members'])} members, this population {self.members}")
+        for i, m in enumerate(d["members"]):
+            self.load_member_state_dict(i, m)
+        self.num_updates = int(d["num_updates"])
