@@ -43,9 +43,9 @@ OBS_DIM, ACT_DIM, HIDDEN, BATCH = 17, 6, 256, 256
 
 
 class SoftQNetwork(nn.Module):
-    def __init__(self):
+    def __init__(self, obs_dim: int = OBS_DIM):
         super().__init__()
-        self.fc1 = nn.Linear(OBS_DIM + ACT_DIM, HIDDEN)
+        self.fc1 = nn.Linear(obs_dim + ACT_DIM, HIDDEN)
         self.fc2 = nn.Linear(HIDDEN, HIDDEN)
         self.fc3 = nn.Linear(HIDDEN, 1)
 
@@ -57,9 +57,9 @@ class SoftQNetwork(nn.Module):
 
 
 class BaselineActor(nn.Module):
-    def __init__(self):
+    def __init__(self, obs_dim: int = OBS_DIM):
         super().__init__()
-        self.fc1 = nn.Linear(OBS_DIM, HIDDEN)
+        self.fc1 = nn.Linear(obs_dim, HIDDEN)
         self.fc2 = nn.Linear(HIDDEN, HIDDEN)
         self.fc_mean = nn.Linear(HIDDEN, ACT_DIM)
         self.fc_logstd = nn.Linear(HIDDEN, ACT_DIM)
@@ -85,9 +85,10 @@ class BaselineSAC:
 
     def __init__(self, data: dict[str, torch.Tensor], seed: int = 0):
         torch.manual_seed(seed)
-        self.actor = BaselineActor()
-        self.qf1, self.qf2 = SoftQNetwork(), SoftQNetwork()
-        self.qf1_target, self.qf2_target = SoftQNetwork(), SoftQNetwork()
+        obs_dim = data["obs"].shape[1]
+        self.actor = BaselineActor(obs_dim)
+        self.qf1, self.qf2 = SoftQNetwork(obs_dim), SoftQNetwork(obs_dim)
+        self.qf1_target, self.qf2_target = SoftQNetwork(obs_dim), SoftQNetwork(obs_dim)
         self.qf1_target.load_state_dict(self.qf1.state_dict())
         self.qf2_target.load_state_dict(self.qf2.state_dict())
         self.q_optimizer = torch.optim.Adam(list(self.qf1.parameters()) + list(self.qf2.parameters()), lr=1e-3)
@@ -98,10 +99,12 @@ class BaselineSAC:
         self.a_optimizer = torch.optim.Adam([self.log_alpha], lr=3e-4)
         self.data, self.gen, self.gamma, self.tau = data, torch.Generator().manual_seed(seed), 0.99, 0.005
 
-    def update(self):
+    def sample(self) -> tuple[torch.Tensor, ...]:
         idx = torch.randint(0, self.data["obs"].shape[0], (BATCH,), generator=self.gen)
-        obs, act, nobs = self.data["obs"][idx], self.data["act"][idx], self.data["next_obs"][idx]
-        rew, done = self.data["rew"][idx], self.data["terminated"][idx]
+        return tuple(self.data[k][idx] for k in ("obs", "act", "rew", "next_obs", "terminated"))
+
+    def update(self, batch: tuple[torch.Tensor, ...] | None = None):
+        obs, act, rew, nobs, done = self.sample() if batch is None else batch
         with torch.no_grad():
             next_actions, next_log_pi = self.actor.get_action(nobs)
             qf1_next = self.qf1_target(nobs, next_actions)
@@ -139,10 +142,10 @@ class BaselineSAC:
 # ----------------------------------------------------------------------------- measurement
 
 
-def random_data(n: int, seed: int = 0) -> dict[str, torch.Tensor]:
+def random_data(n: int, seed: int = 0, obs_dim: int = OBS_DIM) -> dict[str, torch.Tensor]:
     g = torch.Generator().manual_seed(seed)
-    return {"obs": torch.randn(n, OBS_DIM, generator=g), "act": torch.rand(n, ACT_DIM, generator=g) * 2 - 1,
-            "rew": torch.randn(n, generator=g), "next_obs": torch.randn(n, OBS_DIM, generator=g),
+    return {"obs": torch.randn(n, obs_dim, generator=g), "act": torch.rand(n, ACT_DIM, generator=g) * 2 - 1,
+            "rew": torch.randn(n, generator=g), "next_obs": torch.randn(n, obs_dim, generator=g),
             "terminated": (torch.rand(n, generator=g) < 0.01).float()}
 
 

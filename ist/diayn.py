@@ -15,7 +15,6 @@ term (Eq. 1) is the fixed scale ``alpha``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import Any, Callable
 
 import gymnasium as gym
@@ -25,7 +24,7 @@ import torch.nn as nn
 import torch.nn.functional as F
 
 from ist.envs import SOURCE_OBS_DIM
-from ist.sac import SAC, Batch
+from ist.sac import SAC, Adam, SACConfig, train
 
 
 def mlp(inp: int, out: int, hidden: tuple[int, ...] | list[int]) -> nn.Sequential:
@@ -80,56 +79,82 @@ class SkillEnv(gym.Wrapper):
         return self._obs(obs), reward, terminated, truncated, info
 
 
+# What the discriminator q(z|f(s')) sees of the 17-float source observation (qpos[1:] then qvel).
+# "full" is the paper's DIAYN; the others are the DIAYN paper's f(s) variant, a deviation that makes
+# static poses indistinguishable so that skills must differ in how they move (README, issue 10).
+DISC_FEATURES = {
+    "full": tuple(range(SOURCE_OBS_DIM)),  # every joint angle and velocity
+    "qvel": tuple(range(8, SOURCE_OBS_DIM)),  # the 9 velocities only: torso vx, vz, pitch rate, 6 joint rates
+    "x_velocity": (8,),  # the torso's forward velocity alone
+}
+
+
 class Discriminator(nn.Module):
-    """q(z | s'): logits over skills from the source observation (which already lacks torso x)."""
+    """q(z | f(s')): logits over skills from features f of the source observation (which lacks torso x).
 
-    def __init__(self, n_skills: int, hidden_sizes: tuple[int, ...] | list[int] = (256, 256), obs_dim: int = SOURCE_OBS_DIM):
-        super().__init__()
-        self.config = {"n_skills": n_skills, "hidden_sizes": list(hidden_sizes), "obs_dim": obs_dim}
-        self.net = mlp(obs_dim, n_skills, hidden_sizes)
-
-    def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        return self.net(obs[..., : self.config["obs_dim"]])
-
-
-@dataclass
-class DIAYNRelabel:
-    """The ``relabel`` hook of :func:`ist.sac.train`: trains q(z|s') on the batch, returns DIAYN rewards.
-
-    Also an ``extra_state`` object, so the discriminator and its optimizer are checkpointed with
-    the agent. ``accuracy`` is a running (EMA) training accuracy kept on the device (no sync).
+    ``features`` names an entry of :data:`DISC_FEATURES` (default ``full``, the paper's DIAYN).
     """
 
-    disc: Discriminator
-    lr: float = 3e-4
+    def __init__(self, n_skills: int, hidden_sizes: tuple[int, ...] | list[int] = (256, 256),
+                 obs_dim: int = SOURCE_OBS_DIM, features: str = "full"):
+        super().__init__()
+        if features not in DISC_FEATURES:
+            raise ValueError(f"pretrain.disc_features must be one of {', '.join(DISC_FEATURES)}; got {features!r}")
+        self.config = {"n_skills": n_skills, "hidden_sizes": list(hidden_sizes), "obs_dim": obs_dim,
+                       "features": features}
+        self.register_buffer("index", torch.tensor(DISC_FEATURES[features], dtype=torch.long), persistent=False)
+        self.net = mlp(len(DISC_FEATURES[features]), n_skills, hidden_sizes)
 
-    def __post_init__(self):
-        self.opt = torch.optim.Adam(self.disc.parameters(), lr=self.lr)
-        self.n_skills = self.disc.config["n_skills"]
-        self.accuracy = torch.zeros((), device=next(self.disc.parameters()).device)
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.net(obs[..., self.index])
 
-    def skills_of(self, obs: torch.Tensor) -> torch.Tensor:
-        return obs[:, -self.n_skills:].argmax(dim=-1)
 
-    def __call__(self, batch: Batch) -> Batch:
-        z = self.skills_of(batch.obs)
-        logits = self.disc(batch.next_obs)
-        loss = F.cross_entropy(logits, z)
-        self.opt.zero_grad(set_to_none=True)
-        loss.backward()
-        self.opt.step()
+class DIAYNAgent(SAC):
+    """The DIAYN learner: a SAC whose one (compiled) update also trains the discriminator.
+
+    Each gradient step, on one replay batch and in one graph (``torch.compile`` when
+    ``config.compile``, no host synchronisation):
+
+    1. the discriminator's logits q(z|f(s')) on the batch's next states;
+    2. the DIAYN rewards of Eq. 2 from those logits (the env's reward in the buffer is ignored);
+    3. one Adam step of the discriminator on the cross-entropy of the batch's skills;
+    4. the SAC update (:meth:`ist.sac.SAC._update_step`) on the relabelled batch.
+
+    The skill of a transition is read off the one-hot at the end of its observation.
+    ``accuracy`` is a running (EMA, 0.99) training accuracy of the discriminator, kept on the
+    device. The discriminator and its optimizer are part of :meth:`state_dict`, so checkpoints
+    resume the whole of DIAYN.
+    """
+
+    def __init__(self, obs_dim: int, act_dim: int, config: SACConfig, seed: int, disc: "Discriminator",
+                 disc_lr: float = 3e-4) -> None:
+        super().__init__(obs_dim, act_dim, config, seed=seed)
+        self.disc = disc.to(self.device)
+        self.n_skills = disc.config["n_skills"]
+        self.disc_opt = Adam(list(self.disc.parameters()), lr=disc_lr)
+        self.accuracy = torch.zeros((), device=self.device)
+
+    def _update_step(self, obs, act, rew, next_obs, terminated, noise_next, noise_pi, mask=None):
+        z = obs[..., -self.n_skills:].argmax(-1)
+        logits = self.disc(next_obs[..., :SOURCE_OBS_DIM])
+        disc_loss = F.cross_entropy(logits, z)
+        self.disc_opt.step(torch.autograd.grad(disc_loss, self.disc_opt.params))
         with torch.no_grad():
-            acc = (logits.argmax(-1) == z).float().mean()
-            self.accuracy.mul_(0.99).add_(0.01 * acc)
-            reward = diayn_reward(logits.detach(), z)
-        return batch._replace(rew=reward)
+            self.accuracy.mul_(0.99).add_(0.01 * (logits.argmax(-1) == z).float().mean())
+            rew = diayn_reward(logits.detach(), z)
+        out = SAC._update_step(self, obs, act, rew, next_obs, terminated, noise_next, noise_pi, mask)
+        out["disc_loss"] = disc_loss.detach()
+        out["diayn_reward"] = rew.mean()
+        return out
 
     def state_dict(self) -> dict[str, Any]:
-        return {"disc": self.disc.state_dict(), "opt": self.opt.state_dict(), "accuracy": self.accuracy}
+        return {**super().state_dict(), "disc": self.disc.state_dict(), "disc_opt": self.disc_opt.state_dict(),
+                "accuracy": self.accuracy.clone()}
 
     def load_state_dict(self, d: dict[str, Any]) -> None:
+        super().load_state_dict(d)
         self.disc.load_state_dict(d["disc"])
-        self.opt.load_state_dict(d["opt"])
+        self.disc_opt.load_state_dict(d["disc_opt"])
         self.accuracy.copy_(d["accuracy"])
 
 
@@ -210,14 +235,27 @@ def policy_entropy(agent: SAC, seed: int, n: int = 256) -> float:
     return float(-log_prob.mean())
 
 
-def sac_config(pre: dict, device: str, compile: bool = True):
-    """The SAC hyperparameters of DIAYN, from the ``pretrain`` params group."""
-    from ist.sac import SACConfig
+EVAL_STEPS = 250  # the deterministic rollout over which skills are measured (issue 10: velocity over 250 steps)
+MOVING = 1.0  # m/s: a skill "moves" when |mean forward velocity| reaches this over the rollout
 
+
+def skill_metrics(ev: dict[str, Any], ev_sampled: dict[str, Any]) -> dict[str, float]:
+    """Flat metrics of :func:`evaluate_skills` results (deterministic and sampled actions)."""
+    metrics: dict[str, float] = {"disc_accuracy": ev["accuracy"], "disc_accuracy_sampled": ev_sampled["accuracy"],
+                                 "moving_skills": sum(abs(r["velocity"]) >= MOVING for r in ev["per_skill"])}
+    for row in ev["per_skill"]:
+        for key in ("velocity", "distance", "accuracy"):
+            metrics[f"skill{row['skill']}_{key}"] = row[key]
+    return metrics
+
+
+def sac_config(pre: dict, device: str, compile: bool = True) -> SACConfig:
+    """The SAC hyperparameters of DIAYN, from the ``pretrain`` params group."""
     return SACConfig(
         hidden_sizes=tuple(pre["hidden_sizes"]), policy_lr=pre["policy_lr"], q_lr=pre["q_lr"],
         gamma=pre["gamma"], tau=pre["tau"], batch_size=pre["batch_size"], buffer_size=pre["buffer_size"],
         learning_starts=pre["learning_starts"], alpha=pre["alpha"], device=device, compile=compile,
+        dtype=pre.get("dtype", "float32"),
     )
 
 
@@ -229,35 +267,35 @@ def make_source_env(episode_steps: int) -> gym.Env:
 
 def train_diayn(pre: dict, *, seed: int, device: str = "auto", compile: bool = True, checkpoint_path=None,
                 progress: bool = True):
-    """Train |Z| = ``pre['n_skills']`` DIAYN skills on ``hc``; returns (agent, relabel, episode log).
+    """Train |Z| = ``pre['n_skills']`` DIAYN skills on ``hc``; returns (DIAYNAgent, training result).
 
     The episode log rows carry the SAC episode fields plus the running discriminator accuracy
-    and DIAYN reward at the episode's end. Resumes from ``checkpoint_path`` when it exists.
+    and the policy's entropy at the episode's end. Resumes from ``checkpoint_path`` when it exists.
     """
-    from ist.sac import train
-
     n = pre["n_skills"]
     env = SkillEnv(make_source_env(pre["episode_steps"]), n)
-    agent = SAC(SOURCE_OBS_DIM + n, env.action_space.shape[0], sac_config(pre, device, compile), seed=seed)
-    torch.manual_seed(seed)  # the discriminator's initial weights
-    relabel = DIAYNRelabel(Discriminator(n, pre["disc_hidden_sizes"]).to(agent.device), lr=pre["disc_lr"])
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(seed)  # the discriminator's initial weights
+        disc = Discriminator(n, pre["disc_hidden_sizes"], features=pre.get("disc_features", "full"))
+    agent = DIAYNAgent(SOURCE_OBS_DIM + n, env.action_space.shape[0], sac_config(pre, device, compile), seed=seed,
+                       disc=disc, disc_lr=pre["disc_lr"])
 
     def on_episode_end(episodes: list[dict]) -> bool:
-        episodes[-1]["disc_accuracy"] = float(relabel.accuracy)
+        episodes[-1]["disc_accuracy"] = float(agent.accuracy)
         episodes[-1]["entropy"] = policy_entropy(agent, seed=len(episodes))
         return False
 
     result = train(
-        env, agent, pre["steps"], seed=seed, relabel=relabel, extra_state={"diayn": relabel},
-        checkpoint_path=checkpoint_path, checkpoint_every=pre["checkpoint_every"], episode_info_keys=("skill",),
+        env, agent, pre["steps"], seed=seed, checkpoint_path=checkpoint_path,
+        checkpoint_every=pre["checkpoint_every"], episode_info_keys=("skill",),
         progress="pretrain_diayn" if progress else None,
-        postfix=lambda: {"disc_acc": f"{float(relabel.accuracy):.2f}"}, stop=on_episode_end,
+        postfix=lambda: {"disc_acc": f"{float(agent.accuracy):.2f}"}, stop=on_episode_end,
     )
     env.close()
-    return agent, relabel, result
+    return agent, result
 
 
-def save_skills(path, agent: SAC, relabel: DIAYNRelabel, pre: dict) -> None:
+def save_skills(path, agent: DIAYNAgent, pre: dict) -> None:
     """data/diayn/: the skill policy's actor and the discriminator, rebuildable without the params."""
     from ist.io import save_torch
 
@@ -265,13 +303,12 @@ def save_skills(path, agent: SAC, relabel: DIAYNRelabel, pre: dict) -> None:
     save_torch(path / "policy.pt", {"actor": agent.actor.state_dict(), "n_skills": n,
                                     "hidden_sizes": list(pre["hidden_sizes"]),
                                     "obs_dim": SOURCE_OBS_DIM + n, "act_dim": agent.act_dim})
-    save_torch(path / "discriminator.pt", {"state": relabel.disc.state_dict(), "config": relabel.disc.config})
+    save_torch(path / "discriminator.pt", {"state": agent.disc.state_dict(), "config": agent.disc.config})
 
 
 def load_skills(path, *, seed: int = 0, device: str = "auto") -> tuple[SAC, int]:
     """Rebuild the DIAYN skill policy pi(a|s,z) from data/diayn/policy.pt: (agent, n_skills)."""
     from ist.io import load_torch
-    from ist.sac import SACConfig
 
     d = load_torch(path / "policy.pt")
     cfg = SACConfig(hidden_sizes=tuple(d["hidden_sizes"]), buffer_size=1, compile=False, device=device)

@@ -4,9 +4,8 @@ import numpy as np
 import pytest
 import torch
 
-from ist.diayn import DIAYNRelabel, Discriminator, SkillEnv, diayn_reward
+from ist.diayn import Discriminator, SkillEnv, diayn_reward
 from ist.envs import make
-from ist.sac import Batch
 
 
 @pytest.mark.parametrize("n_skills", [2, 6, 50])
@@ -40,23 +39,116 @@ def test_skill_env_appends_onehot_and_draws_skills_reproducibly():
     env.close()
 
 
-def test_relabel_replaces_rewards_and_trains_discriminator_towards_separable_skills():
-    torch.manual_seed(0)
-    n, B = 3, 128
-    relabel = DIAYNRelabel(Discriminator(n, [32]), lr=1e-2)
-    z = torch.randint(0, n, (B,))
-    onehot = torch.nn.functional.one_hot(z, n).float()
-    # Skill z lives at obs[0] = 3 z: a discriminator can learn to tell them apart.
-    next_obs = torch.randn(B, 17) * 0.1
-    next_obs[:, 0] += 3.0 * z
-    batch = Batch(torch.cat([torch.zeros(B, 17), onehot], 1), torch.zeros(B, 6), torch.full((B,), 123.0),
-                  torch.cat([next_obs, onehot], 1), torch.zeros(B))
-    first = relabel(batch).rew.mean().item()
-    for _ in range(200):
-        out = relabel(batch)
-    assert first < 0.5 * math.log(n)
-    assert out.rew.mean().item() > 0.9 * math.log(n)  # near log|Z|: the skills are told apart
-    assert not torch.any(out.rew == 123.0)
+def _agent(compile: bool, n: int = 3, features: str = "full", seed: int = 0):
+    from ist.diayn import DIAYNAgent
+    from ist.sac import SACConfig
+
+    cfg = SACConfig(hidden_sizes=(32, 32), batch_size=64, buffer_size=512, learning_starts=0, alpha=0.1,
+                    compile=compile, device="cpu")
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(seed)
+        disc = Discriminator(n, [32], features=features)
+    return DIAYNAgent(17 + n, 6, cfg, seed=seed, disc=disc, disc_lr=1e-2)
+
+
+def _fill(agent, n: int, count: int = 256, seed: int = 0):
+    """Transitions whose skill z lives at next_obs[0] = 3 z (and at the torso vx, obs[8], = z)."""
+    rng = np.random.default_rng(seed)
+    for _ in range(count):
+        z = int(rng.integers(n))
+        onehot = np.eye(n)[z]
+        nxt = rng.normal(0, 0.1, 17)
+        nxt[0] += 3.0 * z
+        nxt[8] += z
+        agent.buffer.add(np.concatenate([rng.normal(0, 1, 17), onehot]), rng.uniform(-1, 1, 6), 123.0,
+                         np.concatenate([nxt, onehot]), False)
+
+
+def test_diayn_step_trains_discriminator_towards_separable_skills_and_replaces_rewards():
+    n = 3
+    agent = _agent(compile=False, n=n)
+    _fill(agent, n)
+    first = agent.update()
+    for _ in range(150):
+        out = agent.update()
+    assert float(first["diayn_reward"]) < 0.5 * math.log(n)
+    assert float(out["diayn_reward"]) > 0.9 * math.log(n)  # near log|Z|: the skills are told apart
+    assert float(agent.accuracy) > 0.5  # the EMA of the training accuracy has moved towards 1
+
+
+def test_compiled_diayn_step_matches_eager_and_a_plain_reference():
+    """One graph (compiled) = the eager step = SAC update on rewards from a separate torch.optim discriminator step."""
+    from ist.diayn import diayn_reward
+    from ist.sac import SAC, SACConfig
+
+    n, steps = 3, 4
+    eager, compiled = _agent(False, n), _agent(True, n)
+    cfg = SACConfig(hidden_sizes=(32, 32), batch_size=64, buffer_size=512, learning_starts=0, alpha=0.1,
+                    compile=False, device="cpu")
+    ref = SAC(17 + n, 6, cfg, seed=0)
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(0)
+        ref_disc = Discriminator(n, [32])
+    ref_opt = torch.optim.Adam(ref_disc.parameters(), lr=1e-2)
+    for a in (eager, compiled, ref):
+        _fill(a, n)
+    for _ in range(steps):
+        e, c = eager.update(), compiled.update()
+        batch = ref.sample_batch()
+        z = batch.obs[:, -n:].argmax(-1)
+        logits = ref_disc(batch.next_obs)
+        loss = torch.nn.functional.cross_entropy(logits, z)
+        ref_opt.zero_grad()
+        loss.backward()
+        ref_opt.step()
+        rew = diayn_reward(logits.detach(), z)
+        r = ref.update(batch._replace(rew=rew))
+        assert torch.allclose(e["diayn_reward"], rew.mean(), atol=1e-5)
+        assert torch.allclose(c["diayn_reward"], rew.mean(), atol=1e-5)
+        for key in ("q_loss", "actor_loss"):
+            assert torch.allclose(e[key], r[key], rtol=1e-4, atol=1e-5), key
+            assert torch.allclose(c[key], r[key], rtol=1e-4, atol=1e-5), key
+    for pe, pc, pr in zip(eager.disc.parameters(), compiled.disc.parameters(), ref_disc.parameters()):
+        assert torch.allclose(pe, pr, atol=1e-5) and torch.allclose(pc, pr, atol=1e-5)
+    for pe, pc, pr in zip(eager.actor.parameters(), compiled.actor.parameters(), ref.actor.parameters()):
+        assert torch.allclose(pe, pr, atol=1e-5) and torch.allclose(pc, pr, atol=1e-5)
+
+
+@pytest.mark.parametrize("features, size", [("full", 17), ("qvel", 9), ("x_velocity", 1)])
+def test_discriminator_sees_only_its_features(features, size):
+    from ist.diayn import DISC_FEATURES
+
+    disc = Discriminator(4, [16], features=features)
+    assert disc.net[0].in_features == size == len(DISC_FEATURES[features])
+    obs = torch.randn(5, 17 + 4)
+    other = obs.clone()
+    hidden = [i for i in range(17 + 4) if i not in DISC_FEATURES[features]]
+    other[:, hidden] += 10.0  # what the discriminator must not see
+    assert torch.equal(disc(obs), disc(other))
+    if features != "full":
+        other[:, DISC_FEATURES[features][0]] += 1.0
+        assert not torch.equal(disc(obs), disc(other))
+    with pytest.raises(ValueError, match="pretrain.disc_features"):
+        Discriminator(4, [16], features="qpos")
+
+
+def test_interrupted_diayn_resumes_to_the_same_skills(tmp_path):
+    """A DIAYN run stopped at step 300 and resumed to 600 ends with the weights of an unbroken 600-step run."""
+    from ist.diayn import train_diayn
+
+    pre = {"n_skills": 3, "steps": 600, "episode_steps": 100, "hidden_sizes": [16], "disc_hidden_sizes": [16],
+           "policy_lr": 3e-4, "q_lr": 3e-4, "disc_lr": 3e-4, "batch_size": 32, "buffer_size": 1000,
+           "learning_starts": 200, "gamma": 0.99, "tau": 0.005, "alpha": 0.1, "checkpoint_every": 100,
+           "disc_features": "qvel"}
+    whole, _ = train_diayn(pre, seed=3, device="cpu", compile=False, progress=False)
+    ckpt = tmp_path / "diayn.pt"
+    train_diayn({**pre, "steps": 300}, seed=3, device="cpu", compile=False, checkpoint_path=ckpt, progress=False)
+    resumed, result = train_diayn(pre, seed=3, device="cpu", compile=False, checkpoint_path=ckpt, progress=False)
+    assert result.steps == 600 and len(result.episodes) == 6
+    for a, b in zip(list(whole.actor.parameters()) + list(whole.disc.parameters()),
+                    list(resumed.actor.parameters()) + list(resumed.disc.parameters())):
+        assert torch.equal(a, b)
+    assert torch.equal(whole.accuracy, resumed.accuracy)
 
 
 def test_policy_entropy_matches_the_gaussian_entropy_when_tanh_is_linear():
