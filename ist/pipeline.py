@@ -10,12 +10,32 @@ from typing import Any
 CHECKPOINT_DIR = Path("data/.checkpoints")
 
 
+def code_digest(stage: str, dvc_yaml: str | Path = "dvc.yaml") -> str:
+    """A digest of the Python code a stage depends on: every ``.py`` file among its dvc.yaml deps.
+
+    A dep that is a directory contributes the ``.py`` files under it (``ist/sac/``); data deps
+    contribute nothing. Any edit to the stage's code changes the digest.
+    """
+    import yaml
+
+    spec = yaml.safe_load(Path(dvc_yaml).read_text())["stages"][stage]
+    h = hashlib.sha1()
+    for dep in sorted(str(d) for d in spec.get("deps", [])):
+        path = Path(dep)
+        files = [path] if path.suffix == ".py" else sorted(path.rglob("*.py")) if path.is_dir() else []
+        for f in files:
+            h.update(str(f).encode() + b"\0" + f.read_bytes() + b"\0")
+    return h.hexdigest()
+
+
 def checkpoint_path(stage: str, *key: Any) -> Path:
     """A resumable checkpoint outside the stage's DVC outputs (DVC deletes those before a run).
 
-    Keyed by the stage and whatever params it depends on, so a run with other params never
-    resumes from a stale checkpoint. The stage deletes it once its outputs are written.
+    Keyed by the stage, whatever params it depends on and the digest of its code
+    (:func:`code_digest`), so a run with other params or changed code never resumes from a
+    stale checkpoint. The stage deletes it once its outputs are written.
     """
+    key = (*key, code_digest(stage))
     digest = hashlib.sha1(json.dumps(key, sort_keys=True, default=str).encode()).hexdigest()[:12]
     path = CHECKPOINT_DIR / f"{stage}-{digest}.pt"
     path.parent.mkdir(parents=True, exist_ok=True)
