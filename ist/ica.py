@@ -120,6 +120,22 @@ def pca_spectrum(A_flat: np.ndarray) -> dict[str, np.ndarray]:
     return {"eigenvalues": eig, "shares": shares, "cumulative": np.cumsum(shares)}
 
 
+def action_spectra(actions: np.ndarray) -> dict[str, dict[str, np.ndarray]]:
+    """The PCA spectrum of the skills' actions ``(|Z|, K, N, n)`` two ways (:func:`pca_spectrum` each).
+
+    ``samples``: on the K-sample actions, flattened as Eq. 4-5 (footnote 1) has it. ``means``: on
+    the per-state means over the K samples. Sample k of skill z and of skill z' at one state are
+    drawn independently, so sampling noise adds only to the diagonal of the |Z| x |Z| covariance,
+    lifts every eigenvalue and flattens the first spectrum; the second shows how the skills'
+    behaviours correlate.
+    """
+    from ist.collect import flatten_all
+
+    actions = np.asarray(actions, dtype=float)
+    return {"samples": pca_spectrum(flatten_all(actions)),
+            "means": pca_spectrum(flatten_all(actions.mean(axis=1, keepdims=True)))}
+
+
 def variance_kept(shares: np.ndarray, k: int) -> float:
     """Share of the total variance kept by the leading ``k`` principal components."""
     shares = np.asarray(shares, dtype=np.float64)

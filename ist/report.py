@@ -40,19 +40,31 @@ def plot_skills(traces: Sequence[dict], path: str | Path, dt: float = 0.05) -> P
     return _save(fig, path)
 
 
-def plot_pca_spectrum(shares: Sequence[float], path: str | Path, n_components: int | None = None) -> Path:
-    """Fig. 1: each principal component's share of the primitive actions' variance."""
-    shares = np.asarray(shares)
+def plot_pca_spectrum(shares: Sequence[float], path: str | Path, n_components: int | None = None,
+                      mean_shares: Sequence[float] | None = None) -> Path:
+    """Fig. 1: each principal component's share of the primitive actions' variance.
+
+    ``shares`` is the spectrum of the K-sample actions (Eq. 4); ``mean_shares``, if given, that of
+    the per-state means over the K samples (no sampling noise), drawn beside it.
+    """
+    series = [("K-sample actions", np.asarray(shares), "tab:blue")]
+    if mean_shares is not None:
+        series.append(("per-state means", np.asarray(mean_shares), "tab:green"))
     k = np.arange(1, len(shares) + 1)
-    fig, ax = plt.subplots(figsize=(6, 3.8))
-    bars = ax.bar(k, 100 * shares, color="tab:blue", label="share")
-    ax.plot(k, 100 * np.cumsum(shares), "o-", color="tab:orange", label="cumulative")
-    for b, s in zip(bars, shares):
-        ax.annotate(f"{100 * s:.2f}%", (b.get_x() + b.get_width() / 2, b.get_height()), ha="center", va="bottom", fontsize=8)
+    width = 0.8 / len(series)
+    fig, ax = plt.subplots(figsize=(6.5, 3.8))
+    for i, (label, sh, color) in enumerate(series):
+        x = k + (i - (len(series) - 1) / 2) * width
+        bars = ax.bar(x, 100 * sh, width=width, color=color, label=f"share, {label}")
+        ax.plot(k, 100 * np.cumsum(sh), "o-", color=color, alpha=0.6, label=f"cumulative, {label}")
+        for b, v in zip(bars, sh):
+            ax.annotate(f"{100 * v:.1f}", (b.get_x() + b.get_width() / 2, b.get_height()), ha="center", va="bottom",
+                        fontsize=7)
     if n_components:
         ax.axvline(n_components + 0.5, color="gray", ls="--", lw=1, label=f"|Ẑ| = {n_components}")
-    ax.set(xlabel="principal component", ylabel="% of variance", title=f"PCA of {len(shares)} primitive skills' actions", xticks=k)
-    ax.legend(fontsize=8)
+    ax.set(xlabel="principal component", ylabel="% of variance", title=f"PCA of {len(shares)} primitive skills' actions",
+           xticks=k)
+    ax.legend(fontsize=7)
     return _save(fig, path)
 
 

@@ -16,9 +16,14 @@ def main() -> None:
     actions = data["actions"]
     n_skills, K, N, n = actions.shape
     A = collect.flatten_all(actions).astype(float)
-    spectrum = ica.pca_spectrum(A)
+    spectra = ica.action_spectra(actions)
+    spectrum, means = spectra["samples"], spectra["means"]
+    # The K samples of two skills at one state are drawn independently: their noise adds only to the
+    # diagonal of the skills' covariance and flattens the spectrum. The spectrum of the per-state means
+    # shows how the skills' behaviours correlate, so `auto` counts components on it; FastICA is fit on
+    # the K-sample actions, as Eq. 5 has it (distillation needs the K samples of every independent action).
     try:
-        k = ica.choose_n_components(spectrum["shares"], p["n_components"], p["variance"])
+        k = ica.choose_n_components(means["shares"], p["n_components"], p["variance"])
     except ValueError as e:
         raise ParamError(str(e)) from None
     res = ica.fit_ica(A, k, fun=p["fun"], seed=seed, max_iter=p["max_iter"], tol=p["tol"])
@@ -27,14 +32,19 @@ def main() -> None:
         save_npz(out / "ica.npz", W_P=res.W_P, W_I=res.W_I, W=res.W, mean=res.mean, mixing=res.mixing,
                  eigenvalues=spectrum["eigenvalues"], A_hat=A_hat)
     metrics = {"n_components": k, "variance_kept": ica.variance_kept(spectrum["shares"], k),
+               "variance_kept_means": ica.variance_kept(means["shares"], k),
                "reconstruction_error": ica.reconstruction_error(A, res), "n_iter": res.n_iter}
-    for i, (ev, share) in enumerate(zip(spectrum["eigenvalues"], spectrum["shares"]), start=1):
+    for i, (ev, share, mean_share) in enumerate(zip(spectrum["eigenvalues"], spectrum["shares"], means["shares"]), 1):
         metrics[f"eigenvalue_{i}"] = float(ev)
         metrics[f"share_{i}"] = float(share)
+        metrics[f"mean_share_{i}"] = float(mean_share)
     write_json("reports/ica.json", metrics)
-    report.plot_pca_spectrum(spectrum["shares"], "reports/figures/pca_spectrum.png", n_components=k)
+    report.plot_pca_spectrum(spectrum["shares"], "reports/figures/pca_spectrum.png", n_components=k,
+                             mean_shares=means["shares"])
     shares = ", ".join(f"{100 * s:.2f}%" for s in spectrum["shares"])
-    print(f"pca_fastica: shares {shares}; |Z^| = {k}, keeps {100 * metrics['variance_kept']:.2f}%")
+    mean_shares = ", ".join(f"{100 * s:.2f}%" for s in means["shares"])
+    print(f"pca_fastica: shares {shares} (per-state means: {mean_shares}); |Z^| = {k}, keeps "
+          f"{100 * metrics['variance_kept']:.2f}% ({100 * metrics['variance_kept_means']:.2f}% of the means)")
 
 
 if __name__ == "__main__":

@@ -115,3 +115,18 @@ def test_amari_index():
     assert ica.amari_index(rng.normal(size=(4, 4))) > 0.2
     assert ica.amari_index(np.ones((3, 3))) == pytest.approx(1.0)  # worst case
     assert 0.0 <= ica.amari_index(rng.normal(size=(3, 5))) <= 1.0
+
+
+def test_sampling_noise_flattens_the_sample_spectrum_but_not_the_means_one():
+    """6 skills mixing 2 behaviours, each action sampled with independent noise (|Z|, K, N, n)."""
+    rng = np.random.default_rng(0)
+    Z, K, N, n = 6, 50, 200, 3
+    sources = rng.normal(size=(2, N, n))
+    mixing = rng.normal(size=(Z, 2))
+    behaviour = np.einsum("zs,snd->znd", mixing, sources)
+    actions = behaviour[:, None] + 1.0 * rng.normal(size=(Z, K, N, n))
+    sp = ica.action_spectra(actions)
+    assert sp["samples"]["shares"][:2].sum() < 0.9  # the noise lifts all six eigenvalues
+    assert sp["means"]["shares"][:2].sum() > 0.98  # the means keep the two behaviours
+    assert ica.choose_n_components(sp["means"]["shares"], "auto", 0.98) == 2
+    assert ica.choose_n_components(sp["samples"]["shares"], "auto", 0.98) > 2
