@@ -93,6 +93,13 @@ def collect_states(
     return np.concatenate(states), np.concatenate(skill_ids)
 
 
+def trajectory_ids(n_states: int, T: int) -> np.ndarray:
+    """The trajectory of each state of :func:`collect_states` (ordered by skill, trajectory, time): ``j // T``."""
+    if n_states % T:
+        raise ValueError(f"{n_states} states are not whole trajectories of T={T} states")
+    return np.arange(n_states, dtype=np.int64) // T
+
+
 def collect_actions(
     states: np.ndarray | torch.Tensor,
     policy: Policy,

@@ -19,6 +19,7 @@ import torch.nn as nn
 
 SIGMA_EPS = 1e-6
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0
+UNBOUNDED = float(torch.finfo(torch.float32).max)
 
 
 def targets(A_hat: np.ndarray, eps: float = SIGMA_EPS) -> tuple[np.ndarray, np.ndarray]:
@@ -39,6 +40,12 @@ def targets(A_hat: np.ndarray, eps: float = SIGMA_EPS) -> tuple[np.ndarray, np.n
     mu = A_hat.mean(axis=1)
     sigma = np.maximum(A_hat.std(axis=1), eps)
     return mu.astype(np.float32), sigma.astype(np.float32)
+
+
+def action_range(A_hat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per skill and action dim, the smallest and largest independent action: each ``(|Z^|, n)``."""
+    A_hat = np.asarray(A_hat)
+    return A_hat.min(axis=(1, 2)).astype(np.float32), A_hat.max(axis=(1, 2)).astype(np.float32)
 
 
 def gaussian_kl(mu_p: torch.Tensor, std_p: torch.Tensor, mu_q: torch.Tensor, std_q: torch.Tensor) -> torch.Tensor:
@@ -90,6 +97,14 @@ class SkillNet(nn.Module):
     so the network learns unit-scale targets whatever scale ICA gave the independent
     actions. ``obs_mean``, ``obs_std``, ``out_mean``, ``out_scale`` are buffers (saved in
     the state dict); ``config`` rebuilds the module: ``SkillNet(**config)``.
+
+    Outside the states it was fitted on, a ReLU network extrapolates linearly: on the target
+    envs (a platform, a staircase, running fast) the standardised inputs land many standard
+    deviations out and the actions many times their fitted range. Two bounds keep the skills
+    where they were fitted: the standardised input is clipped to ``±input_clip`` (buffer,
+    ``distill.input_clip``; inf = off), and :meth:`bound` clips actions to ``[out_low,
+    out_high]``, the range of the independent actions A^ seen in distillation (the mean of
+    :meth:`forward` is bounded too; samples are bounded by whoever draws them).
     """
 
     def __init__(self, obs_dim: int, n_skills: int, act_dim: int, hidden_sizes: Sequence[int] = (256, 256)):
@@ -111,6 +126,10 @@ class SkillNet(nn.Module):
         self.register_buffer("obs_std", torch.ones(obs_dim))
         self.register_buffer("out_mean", torch.zeros(n_skills, act_dim))
         self.register_buffer("out_scale", torch.ones(n_skills, act_dim))
+        self.register_buffer("input_clip", torch.tensor(math.inf))
+        # "unbounded" is the largest float, not inf: bound() selects a skill's row by a product with the one-hot
+        self.register_buffer("out_low", torch.full((n_skills, act_dim), -UNBOUNDED))
+        self.register_buffer("out_high", torch.full((n_skills, act_dim), UNBOUNDED))
 
     @property
     def n_skills(self) -> int:
@@ -125,9 +144,24 @@ class SkillNet(nn.Module):
         self.out_mean.copy_(torch.as_tensor(out_mean, dtype=torch.float32))
         self.out_scale.copy_(torch.as_tensor(out_scale, dtype=torch.float32))
 
+    def set_bounds(self, input_clip: float | None, out_low: np.ndarray, out_high: np.ndarray) -> None:
+        """Clip standardised inputs to ``±input_clip`` (None: never) and actions to ``[out_low, out_high]``."""
+        self.input_clip.fill_(math.inf if input_clip is None else float(input_clip))
+        self.out_low.copy_(torch.as_tensor(out_low, dtype=torch.float32).clamp(-UNBOUNDED, UNBOUNDED))
+        self.out_high.copy_(torch.as_tensor(out_high, dtype=torch.float32).clamp(-UNBOUNDED, UNBOUNDED))
+
+    def zscore(self, obs: torch.Tensor) -> torch.Tensor:
+        """The standardised observation, before clipping (how far out of S~ a state lies)."""
+        return (obs - self.obs_mean) / self.obs_std
+
+    def bound(self, action: torch.Tensor, onehot: torch.Tensor) -> torch.Tensor:
+        """Actions clipped, per skill and dim, to the range of the independent actions seen in distillation."""
+        return torch.maximum(torch.minimum(action, onehot @ self.out_high), onehot @ self.out_low)
+
     def forward_normalised(self, obs: torch.Tensor, onehot: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Mean and std in output-normalised units (before the ``out_mean``/``out_scale`` map)."""
-        x = torch.cat([(obs - self.obs_mean) / self.obs_std, onehot], dim=-1)
+        z = self.zscore(obs).clamp(-self.input_clip, self.input_clip)
+        x = torch.cat([z, onehot], dim=-1)
         m, log_std = self.head(self.body(x)).chunk(2, dim=-1)
         return m, log_std.clamp(LOG_STD_MIN, LOG_STD_MAX).exp()
 
@@ -135,7 +169,7 @@ class SkillNet(nn.Module):
         """``obs`` ``(B, obs_dim)``, ``onehot`` ``(B, n_skills)`` -> Gaussian ``(mean, std)``, each ``(B, act_dim)``."""
         m, s = self.forward_normalised(obs, onehot)
         scale = onehot @ self.out_scale
-        return onehot @ self.out_mean + scale * m, scale * s
+        return self.bound(onehot @ self.out_mean + scale * m, onehot), scale * s
 
     def sample(
         self,
@@ -157,7 +191,19 @@ class SkillNet(nn.Module):
         if deterministic:
             return mean
         noise = torch.randn(mean.shape, generator=generator, dtype=mean.dtype, device=mean.device)
-        return mean + std * noise
+        return self.bound(mean + std * noise, onehot)
+
+
+def split_by_group(groups: np.ndarray, val_fraction: float, generator: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
+    """(validation, training) state indices: a seeded ``val_fraction`` of the groups (at least one) is held out."""
+    ids, inverse = np.unique(groups, return_inverse=True)
+    n_val = max(1, int(round(val_fraction * len(ids))))
+    if n_val >= len(ids):
+        raise ValueError(f"distill.val_fraction={val_fraction} leaves no training trajectory out of {len(ids)}")
+    held_out = np.zeros(len(ids), dtype=bool)
+    held_out[torch.randperm(len(ids), generator=generator)[:n_val].numpy()] = True
+    mask = torch.from_numpy(held_out[inverse])
+    return torch.nonzero(mask).squeeze(1), torch.nonzero(~mask).squeeze(1)
 
 
 def _mean_kl(net: SkillNet, obs: torch.Tensor, mu_n: torch.Tensor, sigma_n: torch.Tensor, batch: int = 8192) -> float:
@@ -185,6 +231,9 @@ def train_distill(
     batch_size: int = 256,
     lr: float = 1e-3,
     val_fraction: float = 0.1,
+    groups: np.ndarray | None = None,
+    input_clip: float | None = None,
+    action_range: tuple[np.ndarray, np.ndarray] | None = None,
     seed: int = 0,
     progress: str | None = None,
     keep_best: bool = True,
@@ -193,7 +242,9 @@ def train_distill(
 
     The states are split once (seeded) into a training and a validation part
     (``val_fraction`` of the states, at least one); every (state, skill) pair of the
-    training part is one sample. Adam with a cosine learning-rate decay from ``lr`` to
+    training part is one sample. With ``groups`` (one id a state: the trajectory it came
+    from) the split is by group, so no validation state shares a trajectory with a training
+    state and the validation KL measures states the network has not seen nor their neighbours. Adam with a cosine learning-rate decay from ``lr`` to
     ``lr / 100`` over ``epochs``. The KL is computed in output-normalised units (targets
     minus ``out_mean``, divided by ``out_scale``): KL is invariant under this per-dim
     affine map, so the logged values are the true KL, in nats per (state, skill), summed
@@ -208,6 +259,10 @@ def train_distill(
         states: ``(N, obs_dim)`` observations of S~.
         mu, sigma: ``(|Z^|, N, n)`` targets from :func:`targets`.
         hidden_sizes, epochs, batch_size, lr, val_fraction, seed: ``distill.*`` params.
+        groups: ``(N,)`` trajectory ids of the states (``data/collect``'s ``traj_ids``), or None.
+        input_clip: ``distill.input_clip``, see :class:`SkillNet` (None: no clipping).
+        action_range: ``(low, high)``, each ``(|Z^|, n)``: the range of the independent actions
+            (:func:`action_range`), to which the skills' actions are bounded; None: unbounded.
         progress: a tqdm description to show a progress bar with the losses, or None.
         keep_best: return the network of the epoch with the lowest ``val_kl`` (else the last).
 
@@ -236,11 +291,7 @@ def train_distill(
 
     n_skills, N, act_dim = mu.shape
     gen = torch.Generator().manual_seed(seed)
-    perm = torch.randperm(N, generator=gen)
-    n_val = max(1, int(round(val_fraction * N)))
-    if n_val >= N:
-        raise ValueError(f"distill.val_fraction={val_fraction} leaves no training states out of {N}")
-    val_idx, train_idx = perm[:n_val], perm[n_val:]
+    val_idx, train_idx = split_by_group(np.arange(N) if groups is None else np.asarray(groups), val_fraction, gen)
 
     obs = torch.from_numpy(states)
     mu_t = torch.from_numpy(mu).permute(1, 0, 2)  # (N, |Z^|, n)
@@ -259,6 +310,8 @@ def train_distill(
         torch.manual_seed(seed)
         net = SkillNet(states.shape[1], n_skills, act_dim, hidden_sizes)
     net.set_normalisation(obs_mean, obs_std, out_mean, out_scale)
+    low, high = action_range if action_range is not None else (np.full(mu.shape[::2], -np.inf), np.full(mu.shape[::2], np.inf))
+    net.set_bounds(input_clip, low, high)
 
     opt = torch.optim.Adam(net.parameters(), lr=lr)
     pairs_per_epoch = len(train_idx) * n_skills

@@ -1,6 +1,6 @@
 """Stage collect_states_actions: key states S~ (Eq. 3) and primitive actions A_z (Eq. 4).
 
-Output: data/collect/data.npz with states (|S~|, 17), skill_ids (|S~|,) and
+Output: data/collect/data.npz with states (|S~|, 17), skill_ids (|S~|,), traj_ids (|S~|,) and
 actions (|Z|, K, |S~|, n); reports/collect.json.
 """
 
@@ -18,7 +18,8 @@ def main() -> None:
                                                seed=seed, sampling=c["sampling"])
     actions = collect.collect_actions(states, policy, n_skills, c["K"])
     with pipeline.output_dir("data/collect") as out:
-        save_npz(out / "data.npz", states=states, skill_ids=skill_ids, actions=actions)
+        save_npz(out / "data.npz", states=states, skill_ids=skill_ids, actions=actions,
+                 traj_ids=collect.trajectory_ids(len(states), c["T"]))
     write_json("reports/collect.json", {"n_states": int(states.shape[0]), "n_skills": n_skills,
                                         "action_std": float(actions.std())})
     print(f"collect_states_actions: {states.shape[0]} states, actions {tuple(actions.shape)}")

@@ -12,12 +12,15 @@ from ist.params import load
 def main() -> None:
     params = load()
     p = params["distill"]
-    states = load_npz(pipeline.require("data/collect/data.npz", "collect_states_actions"))["states"]
+    data = load_npz(pipeline.require("data/collect/data.npz", "collect_states_actions"))
     A_hat = load_npz(pipeline.require("data/ica/ica.npz", "pca_fastica"))["A_hat"]
     mu, sigma = distill.targets(A_hat)
-    net, log = distill.train_distill(states, mu, sigma, hidden_sizes=p["hidden_sizes"], epochs=p["epochs"],
+    # Validation holds out whole trajectories; the skills' actions stay in the range Â was seen in.
+    net, log = distill.train_distill(data["states"], mu, sigma, hidden_sizes=p["hidden_sizes"], epochs=p["epochs"],
                                      batch_size=p["batch_size"], lr=p["lr"], val_fraction=p["val_fraction"],
-                                     seed=params["seed"], progress="distill_skills")
+                                     groups=data["traj_ids"], input_clip=p["input_clip"],
+                                     action_range=distill.action_range(A_hat), seed=params["seed"],
+                                     progress="distill_skills")
     with pipeline.output_dir("data/skills") as out:
         distill.save_skill_net(out / "skills.pt", net)
     write_tsv("reports/plots/distill.tsv", log)

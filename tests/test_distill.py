@@ -152,3 +152,55 @@ def test_train_distill_deterministic_and_validated():
         distill.train_distill(S, mu, sigma, **{**kw, "val_fraction": 1.0})
     with pytest.raises(ValueError, match=r"distill\.epochs"):
         distill.train_distill(S, mu, sigma, **{**kw, "epochs": 0})
+
+
+def test_split_by_trajectory_holds_out_whole_trajectories():
+    from ist.collect import trajectory_ids
+    from ist.distill import split_by_group
+
+    groups = trajectory_ids(6 * 5 * 20, 20)  # 30 trajectories of 20 states
+    val, train = split_by_group(groups, 0.2, torch.Generator().manual_seed(0))
+    assert len(val) + len(train) == len(groups) and len(set(val.tolist()) & set(train.tolist())) == 0
+    val_traj, train_traj = set(groups[val.numpy()]), set(groups[train.numpy()])
+    assert len(val_traj) == 6 and not val_traj & train_traj  # 20 % of the trajectories, none shared
+    assert len(val) == 6 * 20
+    with pytest.raises(ValueError, match="whole trajectories"):
+        trajectory_ids(101, 20)
+
+
+def test_skill_net_clips_inputs_and_bounds_actions_to_the_fitted_range():
+    from ist.distill import SkillNet
+
+    """Far outside S~ the ReLU net would extrapolate linearly; clipped, its actions stay in Â's range."""
+    torch.manual_seed(0)
+    net = SkillNet(3, 2, 2, [16])
+    net.set_normalisation(torch.zeros(3), torch.ones(3), torch.zeros(2, 2), torch.ones(2, 2))
+    onehot = torch.eye(2)[[0, 1]]
+    near, far = torch.full((2, 3), 4.0), torch.full((2, 3), 400.0)
+    unclipped = net(far, onehot)[0]
+    low, high = -0.5 * np.ones((2, 2)), 0.7 * np.ones((2, 2))
+    net.set_bounds(5.0, low, high)
+    assert torch.equal(net.zscore(far), far)  # the z-score itself is reported unclipped
+    clipped = net(far, onehot)[0]
+    assert torch.equal(clipped, net(torch.full((2, 3), 5.0), onehot)[0])  # 400 sigma acts like 5 sigma
+    assert unclipped.abs().max() > 5 * clipped.abs().max()
+    assert torch.all(clipped >= -0.5) and torch.all(clipped <= 0.7)
+    g = torch.Generator().manual_seed(0)
+    samples = torch.cat([net.sample(near, 1, generator=g) for _ in range(200)])
+    assert samples.min() >= -0.5 and samples.max() <= 0.7
+    # within range and within +-5 sigma, nothing changes
+    inside = torch.zeros(2, 3)
+    net2 = SkillNet(3, 2, 2, [16])
+    net2.load_state_dict(net.state_dict())
+    net2.set_bounds(None, np.full((2, 2), -np.inf), np.full((2, 2), np.inf))
+    m1, m2 = net(inside, onehot)[0], net2(inside, onehot)[0]
+    assert torch.equal(m1, torch.clamp(m2, -0.5, 0.7))
+
+
+def test_action_range_is_per_skill_and_dim():
+    from ist.distill import action_range
+
+    A = np.zeros((2, 3, 4, 5))
+    A[1, 2, 3, 4], A[0, 0, 0, 0] = 9.0, -7.0
+    low, high = action_range(A)
+    assert low.shape == high.shape == (2, 5) and high[1, 4] == 9.0 and low[0, 0] == -7.0 and high[0, 4] == 0.0
