@@ -66,7 +66,7 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 from typing import Any
 
-from ist.render import setup_gl
+from ist.gl import setup_gl  # not ist.render: render imports envs, never the other way
 
 setup_gl()  # before mujoco is first imported
 

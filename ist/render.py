@@ -1,8 +1,10 @@
 """Offscreen rendering: GL backend choice, frames, GIFs, PNG strips and the env gallery.
 
-MuJoCo picks its OpenGL backend from ``MUJOCO_GL`` when ``mujoco`` is first imported, so
-:func:`setup_gl` must run before that; ``ist.envs`` calls it at its top. This module itself
-imports ``mujoco``, ``imageio`` and ``matplotlib`` only inside the functions that need them.
+MuJoCo picks its OpenGL backend from ``MUJOCO_GL`` when ``mujoco`` is first imported;
+:func:`ist.gl.setup_gl` (re-exported here) picks it, and runs when ``ist.gl`` is imported, which
+this module and ``ist.envs`` do at their top. This module itself imports ``mujoco``,
+``imageio``, ``matplotlib`` and ``ist.envs`` only inside the functions that need them; the
+dependency runs one way (``gl`` <- ``envs`` <- ``render``): ``ist.envs`` never imports this module.
 
 Usage::
 
@@ -18,57 +20,22 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
-import warnings
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
+from ist import gl
+from ist.gl import setup_gl
 from ist.io import atomic_path
 
 __all__ = ["setup_gl", "check_rendering", "render_frames", "save_gif", "save_strip", "env_gallery"]
 
-_GPU_DEVICES = ("/dev/nvidia0", "/dev/nvidiactl")
 _FIX_HINT = (
     "install libosmesa6 (apt-get install libosmesa6) for CPU rendering, "
     "or set MUJOCO_GL=egl on a GPU machine"
 )
 
-
-def setup_gl() -> str:
-    """Choose the MuJoCo OpenGL backend unless the user already set ``MUJOCO_GL``.
-
-    EGL where an NVIDIA GPU is present (``/dev/nvidia0``), OSMesa (software, CPU) on Linux
-    otherwise, CGL on macOS. ``PYOPENGL_PLATFORM`` is set to match when unset (EGL and
-    OSMesa only). Cheap (two ``os.path.exists`` calls); must run before ``mujoco`` is first
-    imported to take effect. Returns the backend in use.
-    """
-    chosen = os.environ.get("MUJOCO_GL")
-    if not chosen:
-        if sys.platform == "darwin":
-            chosen = "cgl"
-        elif any(os.path.exists(p) for p in _GPU_DEVICES):
-            chosen = "egl"
-        else:
-            chosen = "osmesa"
-        os.environ["MUJOCO_GL"] = chosen
-    if chosen in ("egl", "osmesa") and not os.environ.get("PYOPENGL_PLATFORM"):
-        os.environ["PYOPENGL_PLATFORM"] = chosen
-    loaded = _loaded_backend()
-    if loaded is not None and loaded != chosen:
-        warnings.warn(f"mujoco was imported before ist.render.setup_gl() and uses MUJOCO_GL={loaded!r} "
-                      f"(default: GLFW, which needs a display), not {chosen!r}: import ist.envs or "
-                      f"ist.render before mujoco, or set MUJOCO_GL before starting Python", stacklevel=2)
-    return chosen
-
-
-def _loaded_backend() -> str | None:
-    """The MUJOCO_GL value mujoco read at its import ('' = GLFW), or None if not imported yet."""
-    mod = sys.modules.get("mujoco.rendering.classic.gl_context")
-    return None if mod is None else getattr(mod, "_MUJOCO_GL", None)
-
-
-setup_gl()  # cheap; importing ist.render (or ist.envs) before mujoco picks the backend
 
 _PROBE_XML = """
 <mujoco><worldbody><light pos="0 0 2"/><geom type="sphere" size=".1" rgba="1 0 0 1"/>
@@ -112,12 +79,12 @@ def check_rendering() -> str:
             process cannot switch backends once ``mujoco`` has loaded one) with its error,
             names the one that would work if any, and says how to fix it.
     """
-    backend = setup_gl()
+    backend = gl.setup_gl()
     try:
         _probe_here()
         return backend
     except Exception as exc:  # noqa: BLE001 - reported below
-        loaded = _loaded_backend()
+        loaded = gl.loaded_backend()
         used = backend if loaded in (None, backend) else f"{loaded or 'glfw'} (mujoco imported before setup_gl)"
         tried = [f"{used} (this process): {type(exc).__name__}: {exc}"]
     working = []

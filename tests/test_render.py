@@ -2,36 +2,75 @@
 
 from __future__ import annotations
 
+import ast
+import subprocess
+import sys
+from pathlib import Path
+
 import imageio.v3 as iio
 import numpy as np
 import pytest
 
-from ist import envs, render
+from ist import envs, gl, render
+
+ROOT = Path(__file__).resolve().parents[1]
 
 W, H = 96, 64
 
 
 def test_setup_gl_respects_the_user_and_picks_by_hardware(monkeypatch):
-    monkeypatch.setattr(render, "_loaded_backend", lambda: None)  # as if mujoco were not imported yet
+    monkeypatch.setattr(gl, "loaded_backend", lambda: None)  # as if mujoco were not imported yet
     monkeypatch.setenv("MUJOCO_GL", "egl")
-    assert render.setup_gl() == "egl"
+    assert gl.setup_gl() == "egl"
     monkeypatch.delenv("MUJOCO_GL")
     monkeypatch.delenv("PYOPENGL_PLATFORM", raising=False)
-    monkeypatch.setattr(render.sys, "platform", "linux")
-    monkeypatch.setattr(render.os.path, "exists", lambda p: False)
-    assert render.setup_gl() == "osmesa"
-    assert render.os.environ["MUJOCO_GL"] == "osmesa" and render.os.environ["PYOPENGL_PLATFORM"] == "osmesa"
+    monkeypatch.setattr(gl.sys, "platform", "linux")
+    monkeypatch.setattr(gl.os.path, "exists", lambda p: False)
+    assert gl.setup_gl() == "osmesa"
+    assert gl.os.environ["MUJOCO_GL"] == "osmesa" and gl.os.environ["PYOPENGL_PLATFORM"] == "osmesa"
     monkeypatch.delenv("MUJOCO_GL")
     monkeypatch.delenv("PYOPENGL_PLATFORM")
-    monkeypatch.setattr(render.os.path, "exists", lambda p: p == "/dev/nvidia0")
-    assert render.setup_gl() == "egl"
+    monkeypatch.setattr(gl.os.path, "exists", lambda p: p == "/dev/nvidia0")
+    assert render.setup_gl() == "egl"  # still re-exported by ist.render
+    monkeypatch.delenv("MUJOCO_GL")
+    monkeypatch.delenv("PYOPENGL_PLATFORM")
+    monkeypatch.setattr(gl.sys, "platform", "darwin")
+    assert gl.setup_gl() == "cgl" and "PYOPENGL_PLATFORM" not in gl.os.environ
 
 
 def test_setup_gl_warns_when_mujoco_came_first(monkeypatch):
-    monkeypatch.setattr(render, "_loaded_backend", lambda: "")  # mujoco imported with MUJOCO_GL unset
+    monkeypatch.setattr(gl, "loaded_backend", lambda: "")  # mujoco imported with MUJOCO_GL unset
     monkeypatch.setenv("MUJOCO_GL", "osmesa")
     with pytest.warns(UserWarning, match="mujoco was imported before"):
-        assert render.setup_gl() == "osmesa"
+        assert gl.setup_gl() == "osmesa"
+
+
+def test_imports_run_one_way_and_pick_the_backend_before_mujoco():
+    """gl <- envs <- render: envs never imports render, and importing envs alone picks MUJOCO_GL."""
+    code = (
+        "import os, sys\n"
+        "os.environ.pop('MUJOCO_GL', None); os.environ.pop('PYOPENGL_PLATFORM', None)\n"
+        "import ist.envs\n"
+        "assert 'ist.render' not in sys.modules, 'ist.envs imported ist.render'\n"
+        "import ist.gl, mujoco.rendering.classic.gl_context as ctx\n"
+        "print(os.environ['MUJOCO_GL'], ctx._MUJOCO_GL, ist.gl.loaded_backend())\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
+    assert out[0] == out[1] == out[2] and out[0] in ("osmesa", "egl", "cgl")
+    assert "ist.render" not in _imports("ist/envs.py")  # not even inside a function
+    assert not any(m == "ist" or m.startswith("ist.") for m in _imports("ist/gl.py"))
+    assert "ist.envs" in _imports("ist/render.py")
+
+
+def _imports(src: str) -> set[str]:
+    """Every module an ``import`` statement of ``src`` names, at any depth (``from ist import x`` -> ist.x)."""
+    names = set()
+    for node in ast.walk(ast.parse((ROOT / src).read_text())):
+        if isinstance(node, ast.Import):
+            names |= {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.module:
+            names |= {node.module} | {f"{node.module}.{a.name}" for a in node.names}
+    return names
 
 
 def test_check_rendering_works_here():
