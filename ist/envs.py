@@ -38,10 +38,14 @@ Reward of the target envs (the authors' code), a step of 0.05 s:
 ``dx/dt - 0.1 * ||a||^2 - 1``, plus HCA ``+ rootz``, HCU ``+ rootz - 0.5 * pitch``, where the
 "torso height" rootz = qpos[1] is the torso's height above its initial 0.7 m; on success the
 bonus (HCH +500, HCA +1500, HCU +1500) is added and the episode ends (``terminated=True``).
-Time limit: ``max_steps`` (default 500) gives ``truncated=True``. ``info["success"]`` is a bool
-in every step's info and in reset's (False). ``hc`` is HalfCheetah-v5 itself (its reward,
-never terminates, truncates at 1000 steps unless ``max_steps`` is given), on the same
-generated cheetah model (identical compiled arrays, no deprecation warning).
+Time limit: Gymnasium's ``TimeLimit``, the only one, so ``env.spec.max_episode_steps`` is the
+truth: the three ids are registered with ``max_episode_steps=DEFAULT_MAX_STEPS`` (500), which
+``make(name, max_steps=N)`` (or ``gymnasium.make(id, max_episode_steps=N)``) changes; the env
+itself never truncates. The last step gives ``truncated=True`` (with ``terminated=True`` too if it
+succeeds then). ``info["success"]`` is a bool in every step's info and in reset's (False).
+``hc`` is HalfCheetah-v5 itself (its reward, never terminates, Gymnasium's registered 1000-step
+TimeLimit unless ``max_steps`` is given), on the same generated cheetah model (identical
+compiled arrays, no deprecation warning).
 
 Observation of the target envs (float64, 21 floats): the 17 of HalfCheetah-v5
 (``qpos[1:]``, ``qvel``), then ``TASK_FEATURES``:
@@ -60,6 +64,7 @@ from __future__ import annotations
 import functools
 import hashlib
 import math
+import numbers
 import os
 import tempfile
 import xml.etree.ElementTree as ET
@@ -79,7 +84,7 @@ from gymnasium.spaces import Box  # noqa: E402
 
 __all__ = [
     "SOURCE_OBS_DIM", "TASK_FEATURES", "TASK_OBS_DIM", "TARGET_OBS_DIM", "ENV_NAMES", "ENV_IDS",
-    "DEFAULT_GEOMETRY", "validate_geometry", "make", "model_xml", "hurdle_x", "ramp_top_x",
+    "DEFAULT_GEOMETRY", "DEFAULT_MAX_STEPS", "validate_geometry", "make", "model_xml", "hurdle_x", "ramp_top_x",
     "HalfCheetahHurdleEnv", "HalfCheetahAscendingEnv", "HalfCheetahUpstairsEnv",
 ]
 
@@ -107,6 +112,8 @@ _BOUNDS: dict[str, dict[str, tuple[float, float, bool, bool, str]]] = {
     "hcu": {"h": (0.0, 0.6, True, False, "m")},
 }
 _MAKE_KEYWORDS = ("max_steps", "render_mode", "width", "height")
+DEFAULT_MAX_STEPS = 500  # the target envs' registered episode cap (the authors' code; PSS used 1000)
+HC_MAX_STEPS = 1000  # HalfCheetah-v5's registered cap
 
 PITCH_RANGE = (-2.85, 3.0)
 SUCCESS_BONUS = {"hch": 500.0, "hca": 1500.0, "hcu": 1500.0}
@@ -131,7 +138,8 @@ def validate_geometry(name: str, **geometry: Any) -> dict[str, float]:
     """Check an env's geometry without building it; return it normalised (floats, defaults filled).
 
     Raises:
-        ValueError: unknown env name, unknown keyword, a non-numeric value or one out of range;
+        ValueError: unknown env name, unknown keyword, a value that is not a number (a string
+            such as ``'0.3'`` and a bool are not) or one out of range;
             the message names the parameter and its allowed values, e.g.
             ``hch: h must be in (0, 1] m, got -0.1``.
     """
@@ -146,12 +154,10 @@ def validate_geometry(name: str, **geometry: Any) -> dict[str, float]:
     for key, (lo, hi, lo_open, hi_open, unit) in bounds.items():
         raw = geometry.get(key, DEFAULT_GEOMETRY[name][key])
         interval = _fmt_interval(lo, hi, lo_open, hi_open)
-        if isinstance(raw, bool):
+        # a number, not text that looks like one ('0.3' from a quoted YAML value) nor a bool
+        if isinstance(raw, (bool, np.bool_)) or not isinstance(raw, numbers.Real):
             raise ValueError(f"{name}: {key} must be a number in {interval} {unit}, got {raw!r}")
-        try:
-            val = float(raw)
-        except (TypeError, ValueError):
-            raise ValueError(f"{name}: {key} must be a number in {interval} {unit}, got {raw!r}") from None
+        val = float(raw)
         ok = math.isfinite(val) and (val > lo if lo_open else val >= lo) and (val < hi if hi_open else val <= hi)
         if not ok:
             raise ValueError(f"{name}: {key} must be in {interval} {unit}, got {raw!r}")
@@ -288,20 +294,23 @@ class _TargetEnv(HalfCheetahEnv):
 
     family: str = ""
 
-    def __init__(self, geometry: dict[str, Any], max_steps: int = 500, **kwargs: Any):
+    def __init__(self, geometry: dict[str, Any], max_steps: int | None = None, **kwargs: Any):
+        if max_steps is not None:
+            # gymnasium.make adds the registered TimeLimit after building the env, out of its reach:
+            # a limit of the env's own would disagree with env.spec.max_episode_steps.
+            raise ValueError(
+                f"{self.family}: the time limit is Gymnasium's TimeLimit (env.spec.max_episode_steps, default "
+                f"{DEFAULT_MAX_STEPS}): use ist.envs.make({self.family!r}, max_steps={max_steps!r}) or "
+                f"gymnasium.make({ENV_IDS[self.family]!r}, max_episode_steps={max_steps!r})")
         self.geometry = validate_geometry(self.family, **geometry)
-        if isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer)) or max_steps < 1:
-            raise ValueError(f"{self.family}: max_steps must be a positive integer, got {max_steps!r}")
-        self.max_steps = int(max_steps)
         self._obstacle_list = _obstacles(self.family, self.geometry)
         self._bonus = SUCCESS_BONUS[self.family]
-        self._elapsed = 0
         if "xml_file" in kwargs:
             raise ValueError(f"{self.family}: xml_file is generated from the geometry; do not pass it")
         if kwargs.get("camera_name") is None and kwargs.get("camera_id") is None:
             kwargs["camera_name"] = "track"  # the model's camera that follows the cheetah
         super().__init__(xml_file=model_path(self.family, **self.geometry), **kwargs)
-        utils.EzPickle.__init__(self, max_steps=max_steps, **self.geometry, **kwargs)
+        utils.EzPickle.__init__(self, **self.geometry, **kwargs)
         self.observation_space = Box(low=-np.inf, high=np.inf, shape=(TARGET_OBS_DIM,), dtype=np.float64)
         self.observation_structure = {**self.observation_structure, "task": TASK_OBS_DIM}
         torso = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, "torso")
@@ -352,17 +361,12 @@ class _TargetEnv(HalfCheetahEnv):
         shaping = self._shaping()
         success = bool(self._reached() and self._not_flipped())
         reward = x_velocity - ctrl_cost - 1.0 + shaping + (self._bonus if success else 0.0)
-        self._elapsed += 1
-        truncated = (not success) and self._elapsed >= self.max_steps
+        truncated = False  # the registered TimeLimit truncates (see the module doc)
         info = {"x_position": x_after, "x_velocity": x_velocity, "reward_forward": x_velocity,
                 "reward_ctrl": -ctrl_cost, "reward_shaping": shaping, "success": success}
         if self.render_mode == "human":
             self.render()
         return self._get_obs(), float(reward), success, truncated, info
-
-    def reset_model(self) -> np.ndarray:
-        self._elapsed = 0
-        return super().reset_model()
 
     def _get_reset_info(self) -> dict[str, Any]:
         return {"x_position": float(self.data.qpos[0]), "success": False}
@@ -373,7 +377,7 @@ class HalfCheetahHurdleEnv(_TargetEnv):
 
     family = "hch"
 
-    def __init__(self, d: float = 2.2, h: float = 0.3, max_steps: int = 500, **kwargs: Any):
+    def __init__(self, d: float = 2.2, h: float = 0.3, max_steps: int | None = None, **kwargs: Any):
         super().__init__({"d": d, "h": h}, max_steps=max_steps, **kwargs)
         self._d = self.geometry["d"]
 
@@ -389,7 +393,7 @@ class HalfCheetahAscendingEnv(_TargetEnv):
 
     family = "hca"
 
-    def __init__(self, u: float = 8.0, max_steps: int = 500, **kwargs: Any):
+    def __init__(self, u: float = 8.0, max_steps: int | None = None, **kwargs: Any):
         super().__init__({"u": u}, max_steps=max_steps, **kwargs)
         self._tan_u = math.tan(math.radians(self.geometry["u"]))
         self._x_top = ramp_top_x(self.geometry["u"])
@@ -416,7 +420,7 @@ class HalfCheetahUpstairsEnv(_TargetEnv):
 
     family = "hcu"
 
-    def __init__(self, h: float = 0.25, max_steps: int = 500, **kwargs: Any):
+    def __init__(self, h: float = 0.25, max_steps: int | None = None, **kwargs: Any):
         super().__init__({"h": h}, max_steps=max_steps, **kwargs)
 
     def _reached(self) -> bool:
@@ -433,7 +437,8 @@ _CLASSES = {"hch": HalfCheetahHurdleEnv, "hca": HalfCheetahAscendingEnv, "hcu": 
 
 for _name, _cls in _CLASSES.items():
     if ENV_IDS[_name] not in gymnasium.registry:
-        gymnasium.register(id=ENV_IDS[_name], entry_point=f"{__name__}:{_cls.__name__}")
+        gymnasium.register(id=ENV_IDS[_name], entry_point=f"{__name__}:{_cls.__name__}",
+                           max_episode_steps=DEFAULT_MAX_STEPS)
 
 
 def make(name: str, **kwargs: Any) -> gymnasium.Env:
@@ -441,8 +446,9 @@ def make(name: str, **kwargs: Any) -> gymnasium.Env:
 
     Keywords: the geometry (hch: d, h; hca: u; hcu: h; hc: none) and ``max_steps``,
     ``render_mode``, ``width``, ``height``. Target envs render from the model's tracking
-    camera. ``hc`` is HalfCheetah-v5 on the generated (identical, warning-free) cheetah model,
-    truncated at 1000 steps unless ``max_steps`` is given.
+    camera. ``hc`` is HalfCheetah-v5 on the generated (identical, warning-free) cheetah model.
+    ``max_steps`` (default: the registered cap, 500 for the targets, 1000 for ``hc``) is the
+    episode's one time limit, Gymnasium's TimeLimit, so ``env.spec.max_episode_steps`` equals it.
 
     Raises:
         ValueError: unknown name or keyword, or bad geometry (see :func:`validate_geometry`).
@@ -459,9 +465,9 @@ def make(name: str, **kwargs: Any) -> gymnasium.Env:
     if max_steps is not None and (isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer))
                                   or max_steps < 1):
         raise ValueError(f"{name}: max_steps must be a positive integer, got {max_steps!r}")
+    # max_steps is the registered TimeLimit's max_episode_steps: the one limit, which env.spec reports
     if name == "hc":
         return gymnasium.make(ENV_IDS["hc"], xml_file=model_path("hc"), camera_name="track",
-                              max_episode_steps=1000 if max_steps is None else int(max_steps), **extra)
-    if max_steps is not None:
-        extra["max_steps"] = int(max_steps)
-    return gymnasium.make(ENV_IDS[name], **geometry, **extra)
+                              max_episode_steps=HC_MAX_STEPS if max_steps is None else int(max_steps), **extra)
+    return gymnasium.make(ENV_IDS[name], max_episode_steps=DEFAULT_MAX_STEPS if max_steps is None else int(max_steps),
+                          **geometry, **extra)

@@ -60,8 +60,60 @@ def test_registered_ids_build_the_same_env(name):
     env = gymnasium.make(envs.ENV_IDS[name], **g)
     assert env.spec.id == envs.ENV_IDS[name]
     assert env.unwrapped.geometry == g
-    assert env.unwrapped.max_steps == 500
+    assert env.spec.max_episode_steps == 500
     env.close()
+
+
+def _wrappers(env):
+    out = []
+    while isinstance(env, gymnasium.Wrapper):
+        out.append(type(env).__name__)
+        env = env.env
+    return out
+
+
+def _truncation_step(env, limit):
+    """The step at which an episode of zero actions ends (it must be truncated, never terminated)."""
+    env.reset(seed=0)
+    for t in range(1, limit + 1):
+        _, _, terminated, truncated, _ = env.step(np.zeros(6))
+        assert not terminated
+        if truncated:
+            return t
+    return None
+
+
+@pytest.mark.parametrize("name", TARGETS)
+def test_spec_tells_the_time_limit_and_there_is_only_one(name):
+    assert envs.DEFAULT_MAX_STEPS == 500
+    assert gymnasium.spec(envs.ENV_IDS[name]).max_episode_steps == 500  # what tools read from the registry
+    env = envs.make(name, max_steps=30)
+    assert env.spec.max_episode_steps == 30 and _wrappers(env).count("TimeLimit") == 1
+    assert _truncation_step(env, 40) == 30
+    same = gymnasium.make(env.spec)  # rebuilt from its spec: the same single limit
+    assert same.spec.max_episode_steps == 30 and _wrappers(same).count("TimeLimit") == 1
+    assert _truncation_step(same, 40) == 30
+    direct = gymnasium.make(envs.ENV_IDS[name], max_episode_steps=20)
+    assert direct.spec.max_episode_steps == 20 and _truncation_step(direct, 40) == 20
+    # the env itself never truncates: a limit above the default is not cut at 500
+    assert _truncation_step(env.unwrapped, 510) is None
+    for e in (env, same, direct):
+        e.close()
+
+
+def test_a_cap_above_the_default_is_honoured():
+    env = envs.make("hch", max_steps=600)  # PSS's cap is 1000 in params.yaml
+    assert env.spec.max_episode_steps == 600 and _truncation_step(env, 601) == 600
+    env.close()
+    assert envs.make("hch").spec.max_episode_steps == 500
+
+
+def test_max_steps_given_to_gymnasium_make_is_refused_with_the_way_to_do_it():
+    with pytest.raises(ValueError, match=r"hch: the time limit is Gymnasium's TimeLimit .*"
+                                         r"max_episode_steps=300"):
+        gymnasium.make(envs.ENV_IDS["hch"], max_steps=300)
+    with pytest.raises(ValueError, match=r"hcu: .*ist\.envs\.make\('hcu', max_steps=300\)"):
+        envs.HalfCheetahUpstairsEnv(max_steps=300)
 
 
 def test_constants_and_defaults():
@@ -83,6 +135,10 @@ def test_constants_and_defaults():
     ("hch", {"d": 1.0}, r"hch: d must be in \[2.2, 20\]"),
     ("hch", {"d": float("nan")}, r"hch: d must be in"),
     ("hch", {"h": "tall"}, r"hch: h must be a number"),
+    ("hcu", {"h": "0.3"}, r"hcu: h must be a number in \(0, 0.6\] m, got '0.3'"),
+    ("hch", {"d": True}, r"hch: d must be a number"),
+    ("hca", {"u": np.bool_(True)}, r"hca: u must be a number"),
+    ("hca", {"u": None}, r"hca: u must be a number"),
     ("hca", {"u": 0.0}, r"hca: u must be in \(0, 45\) degrees"),
     ("hca", {"u": 45.0}, r"hca: u must be in \(0, 45\)"),
     ("hca", {"u": -3}, r"hca: u must be in"),
@@ -368,3 +424,4 @@ def test_hc_keeps_halfcheetah_v5_reward_and_time_limit():
         assert not terminated and truncated is (t == 7)
     env.close()
     assert envs.make("hc").spec.max_episode_steps == 1000
+    assert env.spec.max_episode_steps == 7 and _wrappers(env).count("TimeLimit") == 1
