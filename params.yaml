@@ -16,12 +16,15 @@ pretrain:          # DIAYN on the source env hc (paper Sec. 3, Eq. 1-2)
   policy_lr: 0.0003
   q_lr: 0.0003
   disc_lr: 0.0003
+  disc_features: full    # full | qvel | x_velocity: what the discriminator q(z|f(s')) sees of the observation
+                         # (full = the paper's DIAYN; qvel = the 9 velocities; x_velocity = torso forward velocity)
   batch_size: 256
   buffer_size: 100000
   learning_starts: 5000  # random actions (and no updates) before this many steps
   gamma: 0.99
   tau: 0.005
   alpha: 0.1             # fixed entropy scale beta of Eq. 1 (DIAYN uses 0.1); or "auto"
+  dtype: float32         # float32 | bfloat16 (autocast of DIAYN's update products; weights stay float32)
   eval_episodes: 2       # fresh rollouts per skill for the discriminator accuracy metric
   checkpoint_every: 10000  # env steps between resumable checkpoints
   gifs: true             # render one GIF per skill into reports/figures/skills/
@@ -46,6 +49,7 @@ distill:           # Eq. 8-9: independent-skill network by Gaussian KL
   batch_size: 256
   lr: 0.001
   val_fraction: 0.1      # share of S~ held out for the validation curve (Fig. 6)
+  input_clip: 5.0        # > 0: the skill network clips its standardised inputs to +-input_clip standard deviations (.inf: off)
 
 transfer:          # Sec. 5-6: IST, PST, PSS and SAC on the target envs (Table 1, Fig. 7)
   env: hch               # hch | hca | hcu | all   (each family has three Table 1 levels, below)
@@ -53,7 +57,8 @@ transfer:          # Sec. 5-6: IST, PST, PSS and SAC on the target envs (Table 1
   seeds: [0]             # one training run per seed and level (paper: several)
   episodes: 40           # training episodes per run (paper: 1000)
   eval_episodes: 5       # deterministic episodes of the final policy (beyond the paper)
-  max_steps: 500         # episode cap (the authors' code: 500; 1000 for PSS)
+  max_steps: {ist: 500, pst: 500, pss: 1000, sac: 500}  # episode cap per method (the authors' code);
+                         # one integer sets all four. A run's budget is episodes x its cap env steps
   hidden_sizes: [256, 256]
   lr: 0.001              # policy, Q and temperature learning rate (authors' code)
   gamma: 0.99

@@ -8,6 +8,7 @@ a second instead of after an hour of DIAYN, and no earlier output is touched.
 from __future__ import annotations
 
 import copy
+import math
 from pathlib import Path
 from typing import Any, Callable
 
@@ -34,12 +35,14 @@ def _float(lo: float | None = None, hi: float | None = None, lo_open: bool = Fal
     def check(key: str, v: Any) -> float:
         ok = isinstance(v, (int, float)) and not isinstance(v, bool)
         if ok:
-            v = float(v)
-            ok = not ((lo is not None and (v < lo or (lo_open and v == lo))) or (hi is not None and v > hi))
+            v = float(v)  # NaN and inf fail here too (NaN compares false with every bound)
+            ok = math.isfinite(v) and not ((lo is not None and (v < lo or (lo_open and v == lo)))
+                                           or (hi is not None and v > hi))
         if not ok:
             left = "(" if lo_open else "["
-            rng = f" in {left}{lo}, {hi if hi is not None else 'inf'}]" if lo is not None else ""
-            raise ParamError(f"{key} must be a number{rng}, got {v!r}")
+            right = f"{hi}]" if hi is not None else "inf)"
+            rng = f" in {left}{lo}, {right}" if lo is not None else ""
+            raise ParamError(f"{key} must be a finite number{rng}, got {v!r}")
         return v
     return check
 
@@ -80,22 +83,56 @@ def _alpha(key: str, v: Any) -> float | str:
     raise ParamError(f"{key} must be 'auto' or a positive number, got {v!r}")
 
 
+def _input_clip(key: str, v: Any) -> float:
+    """A clip in standard deviations: a number > 0, or .inf (YAML) for no clipping."""
+    if isinstance(v, (int, float)) and not isinstance(v, bool) and float(v) > 0:  # NaN fails "> 0"
+        return float(v)
+    raise ParamError(f"{key} must be a number > 0 (standard deviations; .inf: no clipping), got {v!r}")
+
+
 def _n_components(key: str, v: Any) -> int | str:
     if v == "auto":
         return v
     return _int(1)(key, v)
 
 
+METHODS = ("ist", "pst", "pss", "sac")
+# What the DIAYN discriminator sees (the names of ist.diayn.DISC_FEATURES; kept literal here so that
+# checking params does not import torch: tests/test_params.py checks that the two agree).
+DISC_FEATURES = ("full", "qvel", "x_velocity")
+# Upper bounds that catch typos (1e9) before a run preallocates its buffer. The most transitions a
+# run can store at the paper's scale is 1000 episodes x 1000 steps (PSS) = 1e6; 1e7 is ten times
+# that, already ~2 GB of preallocated float32 per run (obs, next obs, action, reward, done) and
+# 27 of them in a Table 1 population. SAC batches are 256 (the authors) to a few thousand; 65,536
+# is 256 x the authors' and already about a second per update on a 2-core CPU.
+MAX_BUFFER_SIZE = 10_000_000
+MAX_BATCH_SIZE = 65_536
+
+
 def _methods(key: str, v: Any) -> list[str]:
-    allowed = ("ist", "pst", "pss", "sac")
     if not isinstance(v, list) or not v:
-        raise ParamError(f"{key} must be a non-empty list drawn from {', '.join(allowed)}, got {v!r}")
+        raise ParamError(f"{key} must be a non-empty list drawn from {', '.join(METHODS)}, got {v!r}")
     for m in v:
-        if m not in allowed:
-            raise ParamError(f"{key}: unknown method {m!r}; allowed: {', '.join(allowed)}")
+        if m not in METHODS:
+            raise ParamError(f"{key}: unknown method {m!r}; allowed: {', '.join(METHODS)}")
     if len(set(v)) != len(v):
         raise ParamError(f"{key} lists a method twice: {v!r}")
     return v
+
+
+def _max_steps(key: str, v: Any) -> dict[str, int]:
+    """One episode cap for every method, or one per method; always returned as method -> int."""
+    allowed = f"an integer >= 1 (every method) or a mapping of exactly {', '.join(METHODS)} to integers >= 1"
+    if isinstance(v, dict):
+        if set(v) != set(METHODS):
+            raise ParamError(f"{key} must be {allowed}, got {v!r}")
+        for m in METHODS:
+            if isinstance(v[m], bool) or not isinstance(v[m], int) or v[m] < 1:
+                raise ParamError(f"{key}.{m} must be an integer >= 1, got {v[m]!r}")
+        return {m: v[m] for m in METHODS}
+    if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+        raise ParamError(f"{key} must be {allowed}, got {v!r}")
+    return {m: v for m in METHODS}
 
 
 def _seeds(key: str, v: Any) -> list[int]:
@@ -121,12 +158,14 @@ SCHEMA: dict[str, Any] = {
         "policy_lr": _float(0, lo_open=True),
         "q_lr": _float(0, lo_open=True),
         "disc_lr": _float(0, lo_open=True),
-        "batch_size": _int(1),
-        "buffer_size": _int(1),
+        "disc_features": _choice(*DISC_FEATURES),
+        "batch_size": _int(1, MAX_BATCH_SIZE),
+        "buffer_size": _int(1, MAX_BUFFER_SIZE),
         "learning_starts": _int(0),
         "gamma": _float(0, 1),
         "tau": _float(0, 1, lo_open=True),
         "alpha": _alpha,
+        "dtype": _choice("float32", "bfloat16"),
         "eval_episodes": _int(1),
         "checkpoint_every": _int(1),
         "gifs": _bool,
@@ -150,6 +189,7 @@ SCHEMA: dict[str, Any] = {
         "batch_size": _int(1),
         "lr": _float(0, lo_open=True),
         "val_fraction": _float(0, 0.9, lo_open=True),
+        "input_clip": _input_clip,
     },
     "transfer": {
         "env": _choice(*FAMILIES, "all"),
@@ -157,13 +197,13 @@ SCHEMA: dict[str, Any] = {
         "seeds": _seeds,
         "episodes": _int(1),
         "eval_episodes": _int(0),
-        "max_steps": _int(1),
+        "max_steps": _max_steps,
         "hidden_sizes": _sizes,
         "lr": _float(0, lo_open=True),
         "gamma": _float(0, 1),
         "tau": _float(0, 1, lo_open=True),
-        "batch_size": _int(1),
-        "buffer_size": _int(1),
+        "batch_size": _int(1, MAX_BATCH_SIZE),
+        "buffer_size": _int(1, MAX_BUFFER_SIZE),
         "learning_starts": _int(0),
         "alpha": _alpha,
         "dtype": _choice("float32", "bfloat16"),
@@ -239,7 +279,29 @@ def validate(params: dict) -> dict:
             f"ica.n_components must be 'auto' or an integer in [1, pretrain.n_skills={out['pretrain']['n_skills']}], "
             f"got {out['ica']['n_components']}"
         )
+    _check_across(out)
     return out
+
+
+def _check_across(out: dict) -> None:
+    """Rules between keys: a batch fits in its buffer, and a run's budget reaches learning_starts."""
+    for group in ("pretrain", "transfer"):
+        g = out[group]
+        if g["batch_size"] > g["buffer_size"]:
+            raise ParamError(f"{group}.batch_size must be <= {group}.buffer_size={g['buffer_size']} "
+                             f"(a batch is drawn from the buffer), got {g['batch_size']}")
+    pre = out["pretrain"]
+    if pre["steps"] <= pre["learning_starts"]:  # SAC updates once step > learning_starts
+        raise ParamError(f"pretrain.steps must be an integer > pretrain.learning_starts={pre['learning_starts']} "
+                         f"(DIAYN makes no update before that many steps), got {pre['steps']}")
+    tp = out["transfer"]
+    cap, method = min((tp["max_steps"][m], m) for m in tp["methods"])
+    budget = tp["episodes"] * cap  # env steps, at most (success ends an episode early)
+    if budget <= tp["learning_starts"]:
+        raise ParamError(
+            f"transfer.learning_starts must be < transfer.episodes x transfer.max_steps.{method} = "
+            f"{tp['episodes']} x {cap} = {budget}, the most env steps a {method} run takes "
+            f"(SAC makes no update before learning_starts), got {tp['learning_starts']}")
 
 
 def load(path: str | Path = "params.yaml") -> dict:

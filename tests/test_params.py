@@ -1,22 +1,27 @@
 import copy
+import importlib
+import importlib.util
 from pathlib import Path
 
 import pytest
 import yaml
 
-from ist.params import ParamError, level_name, target_levels, validate
+from ist.params import DISC_FEATURES, METHODS, ParamError, level_name, target_levels, validate
 
 ROOT = Path(__file__).resolve().parents[1]
 PARAMS = yaml.safe_load((ROOT / "params.yaml").read_text())
 
 
-def _with(path: str, value):
+def _with(path: str, value, *more):
+    """PARAMS with ``path`` set to ``value`` (and further path, value pairs)."""
     p = copy.deepcopy(PARAMS)
-    *parents, last = path.split(".")
-    node = p
-    for k in parents:
-        node = node[k]
-    node[last] = value
+    pairs = [(path, value)] + list(zip(more[::2], more[1::2]))
+    for key, v in pairs:
+        *parents, last = key.split(".")
+        node = p
+        for k in parents:
+            node = node[k]
+        node[last] = v
     return p
 
 
@@ -43,6 +48,30 @@ def test_shipped_params_are_valid_and_select_the_hch_levels():
     ("envs.hca.levels", [{"u": 50.0}], r"envs\.hca\.levels\[0\]: .*\bu\b"),
     ("envs.hch.levels", [{"d": 0.5, "h": 0.3}], r"envs\.hch\.levels\[0\]: .*\bd\b"),
     ("envs.hcu.levels", [{"height": 0.3}], r"envs\.hcu\.levels\[0\]: .*height"),
+    # geometry values are numbers: a quoted YAML value is text, and a bool is not a number either
+    ("envs.hcu.levels", [{"h": "0.3"}], r"envs\.hcu\.levels\[0\]: hcu: h must be a number in \(0, 0\.6\] m, got '0\.3'$"),
+    ("envs.hch.levels", [{"d": 2.2, "h": True}], r"envs\.hch\.levels\[0\]: hch: h must be a number"),
+    # sane sizes: a batch at most 65,536, a buffer at most 1e7 transitions
+    ("transfer.batch_size", 1_000_000_000, r"transfer\.batch_size must be an integer in \[1, 65536\], got 1000000000$"),
+    ("pretrain.buffer_size", 10**9, r"pretrain\.buffer_size must be an integer in \[1, 10000000\], got 1000000000$"),
+    # the new keys
+    ("pretrain.disc_features", "pose", r"pretrain\.disc_features must be one of full, qvel, x_velocity; got 'pose'"),
+    ("pretrain.dtype", "float16", r"pretrain\.dtype must be one of float32, bfloat16; got 'float16'"),
+    ("distill.input_clip", 0, r"distill\.input_clip must be a number > 0 \(standard deviations; \.inf: no clipping\), got 0$"),
+    ("distill.input_clip", -1.0, r"distill\.input_clip must be a number > 0"),
+    ("distill.input_clip", "5", r"distill\.input_clip must be a number > 0"),
+    ("distill.input_clip", float("nan"), r"distill\.input_clip must be a number > 0"),
+    ("transfer.lr", float("nan"), r"transfer\.lr must be a finite number in \(0, inf\), got nan"),
+    ("transfer.max_steps", 0, r"transfer\.max_steps must be an integer >= 1 \(every method\) or a mapping of "
+                              r"exactly ist, pst, pss, sac to integers >= 1, got 0$"),
+    ("transfer.max_steps", True, r"transfer\.max_steps must be an integer >= 1 \(every method\) or a mapping"),
+    ("transfer.max_steps", {"ist": 500, "pst": 500, "pss": 1000}, r"transfer\.max_steps must be .* got \{'ist'"),
+    ("transfer.max_steps", {"ist": 500, "pst": 500, "pss": 1000, "sac": 500, "ppo": 1},
+     r"transfer\.max_steps must be an integer >= 1 \(every method\) or a mapping of exactly ist, pst, pss, sac"),
+    ("transfer.max_steps", {"ist": 500, "pst": 500, "pss": 0, "sac": 500},
+     r"transfer\.max_steps\.pss must be an integer >= 1, got 0$"),
+    ("transfer.max_steps", {"ist": 500, "pst": 500, "pss": 1000.0, "sac": 500},
+     r"transfer\.max_steps\.pss must be an integer >= 1, got 1000\.0$"),
 ])
 def test_bad_values_name_the_key_and_what_is_allowed(path, value, message):
     with pytest.raises(ParamError, match=message):
@@ -54,3 +83,82 @@ def test_missing_group_is_named():
     del p["distill"]
     with pytest.raises(ParamError, match="missing distill"):
         validate(p)
+
+
+@pytest.mark.parametrize("group", ["transfer", "pretrain"])
+def test_batch_must_fit_in_the_buffer(group):
+    with pytest.raises(ParamError, match=rf"^{group}\.batch_size must be <= {group}\.buffer_size=10 "
+                                         r"\(a batch is drawn from the buffer\), got 256$"):
+        validate(_with(f"{group}.buffer_size", 10))
+    validate(_with(f"{group}.buffer_size", 256))  # equal is fine
+
+
+def test_pretrain_steps_must_pass_learning_starts():
+    """100 steps with learning_starts 5000: DIAYN would never update (SAC updates once step > learning_starts)."""
+    with pytest.raises(ParamError, match=r"^pretrain\.steps must be an integer > pretrain\.learning_starts=5000 "
+                                         r"\(DIAYN makes no update before that many steps\), got 100$"):
+        validate(_with("pretrain.steps", 100))
+    with pytest.raises(ParamError, match=r"pretrain\.steps must be an integer > pretrain\.learning_starts=5000"):
+        validate(_with("pretrain.steps", 5000))
+    validate(_with("pretrain.steps", 5001))
+
+
+def test_transfer_budget_must_pass_learning_starts():
+    """A run takes at most episodes x max_steps[method] env steps; below learning_starts SAC never updates."""
+    with pytest.raises(ParamError, match=r"^transfer\.learning_starts must be < transfer\.episodes x "
+                                         r"transfer\.max_steps\.ist = 1 x 500 = 500, the most env steps an? ist run takes"):
+        validate(_with("transfer.episodes", 1, "transfer.learning_starts", 500))
+    # only the listed methods count: PSS alone has a 1000-step cap
+    validate(_with("transfer.episodes", 1, "transfer.learning_starts", 500, "transfer.methods", ["pss"]))
+    # a per-method cap: the smallest listed one decides
+    caps = {"ist": 500, "pst": 500, "pss": 1000, "sac": 100}
+    with pytest.raises(ParamError, match=r"transfer\.max_steps\.sac = 3 x 100 = 300"):
+        validate(_with("transfer.episodes", 3, "transfer.learning_starts", 300, "transfer.max_steps", caps))
+    validate(_with("transfer.episodes", 3, "transfer.learning_starts", 299, "transfer.max_steps", caps))
+
+
+def test_max_steps_is_always_a_mapping_of_every_method():
+    params = validate(PARAMS)
+    assert params["transfer"]["max_steps"] == {"ist": 500, "pst": 500, "pss": 1000, "sac": 500}  # the authors' caps
+    assert validate(_with("transfer.max_steps", 250))["transfer"]["max_steps"] == {m: 250 for m in METHODS}
+    assert validate(params) == params  # normalised params validate again unchanged
+
+
+def test_new_keys_and_their_defaults():
+    params = validate(PARAMS)
+    assert params["pretrain"]["disc_features"] == "full"  # the paper's DIAYN
+    assert params["pretrain"]["dtype"] == "float32"
+    assert params["distill"]["input_clip"] == 5.0
+    assert validate(_with("distill.input_clip", float("inf")))["distill"]["input_clip"] == float("inf")  # .inf: off
+    for key in ("pretrain.disc_features", "pretrain.dtype", "distill.input_clip", "transfer.max_steps"):
+        p = copy.deepcopy(PARAMS)
+        group, name = key.split(".")
+        del p[group][name]
+        with pytest.raises(ParamError, match=rf"{group} is missing {key}"):
+            validate(p)
+    for f in DISC_FEATURES:
+        assert validate(_with("pretrain.disc_features", f))["pretrain"]["disc_features"] == f
+
+
+def test_disc_features_names_match_ist_diayn():
+    diayn = importlib.import_module("ist.diayn")
+    if not hasattr(diayn, "DISC_FEATURES"):
+        pytest.skip("ist.diayn has no DISC_FEATURES yet")
+    assert tuple(diayn.DISC_FEATURES) == DISC_FEATURES
+
+
+def test_params_module_does_not_import_torch():
+    import subprocess
+    import sys
+
+    code = "import sys, ist.params; print('torch' in sys.modules, 'ist.diayn' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
+    assert out == ["False", "False"]
+
+
+def test_the_pipeline_tests_tiny_params_are_valid():
+    spec = importlib.util.spec_from_file_location("_pipeline_test", ROOT / "tests" / "test_pipeline.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    tiny = validate(mod._tiny_params(ROOT / "params.yaml"))
+    assert tiny["transfer"]["max_steps"] == {m: mod.TINY["transfer"]["max_steps"] for m in METHODS}
