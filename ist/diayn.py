@@ -24,6 +24,7 @@ import torch.nn as nn
 import torch.nn.functional as F
 
 from ist.envs import SOURCE_OBS_DIM
+from ist.rollout import rollout as run_episode
 from ist.sac import SAC, Adam, SACConfig, train
 
 
@@ -173,18 +174,13 @@ def skill_policy(agent: SAC, n_skills: int) -> Callable[..., torch.Tensor]:
 
 def rollout(env: gym.Env, act: Callable[[np.ndarray], np.ndarray], seed: int) -> dict[str, np.ndarray]:
     """One episode; returns source observations of the visited next states, torso x and z, velocities."""
-    obs, _ = env.reset(seed=seed)
-    data = env.unwrapped.data
-    next_obs, xs, zs, vel = [], [float(data.qpos[0])], [float(data.qpos[1])], []
-    done = False
-    while not done:
-        obs, _, terminated, truncated, info = env.step(act(obs))
-        done = terminated or truncated
-        next_obs.append(obs[:SOURCE_OBS_DIM])
-        xs.append(float(data.qpos[0]))
-        zs.append(float(data.qpos[1]))
-        vel.append(float(info.get("x_velocity", 0.0)))
-    return {"next_obs": np.asarray(next_obs), "x": np.asarray(xs), "z": np.asarray(zs), "x_velocity": np.asarray(vel)}
+    def record(env: gym.Env, obs: np.ndarray, info: dict) -> tuple:
+        qpos = env.unwrapped.data.qpos
+        return obs[:SOURCE_OBS_DIM], float(qpos[0]), float(qpos[1]), float(info.get("x_velocity", 0.0))
+
+    first, *steps = run_episode(env, act, seed, record)["records"]
+    return {"next_obs": np.asarray([r[0] for r in steps]), "x": np.asarray([first[1]] + [r[1] for r in steps]),
+            "z": np.asarray([first[2]] + [r[2] for r in steps]), "x_velocity": np.asarray([r[3] for r in steps])}
 
 
 @torch.no_grad()
