@@ -8,9 +8,10 @@ only in what the policy's output means, which is a Gymnasium wrapper around the 
   clip(sum_z alpha_z a^_z + b * 1, -1, 1)  (Eq. 10).
 - ``pst``: the same composition over the |Z| primitive DIAYN skills pi(a|s,z).
 - ``pss``: output scores in (-1, 1)^|Z|; the env executes the action of the primitive skill with
-  the highest score. This is our choice for "a network that selects one skill every step": it
-  keeps PSS on the same continuous SAC (argmax over a continuous score vector, the policy's
-  entropy still exploring over which skill wins) instead of adding a discrete-action SAC.
+  the highest score. This is the authors' own PSS (a continuous SAC with |Z| outputs whose result
+  picks the skill), the one Table 1 measured. Its known weakness: Q(s, scores) is piecewise
+  constant in the scores, so the actor's gradient is zero almost everywhere, and the entropy
+  target acts on the scores rather than on the choice. A discrete policy would not have it.
 - ``sac``: the raw action space, learning from scratch.
 
 The policy's output is in (-1, 1) because the SAC policy is tanh-squashed, which is exactly the
@@ -22,6 +23,7 @@ members of one ``ist.sac.PopulationSAC``; each member is the run it would be alo
 
 from __future__ import annotations
 
+import zlib
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
@@ -30,6 +32,8 @@ import numpy as np
 import torch
 
 from ist import envs
+from ist.params import level_name
+from ist.rollout import rollout
 from ist.sac import SAC, PopulationSAC, SACConfig, train_population
 
 METHODS = ("ist", "pst", "pss", "sac")
@@ -50,33 +54,41 @@ def select(scores: np.ndarray, skill_actions: np.ndarray) -> np.ndarray:
 
 
 class SkillSet:
-    """k skills evaluated together on one source observation: (17,) -> (k, n) actions.
+    """k skills evaluated together: source observations (M, 17) -> actions (M, k, n), one forward for all.
 
-    Noise comes from a generator of its own, reseeded at every episode start, so training is
-    reproducible and a resumed run sees the same skill noise as an unbroken one.
-    ``deterministic`` makes every skill act with its mean (used for evaluation and GIFs).
+    One network serves every env of a population: :func:`batch_skill_actions` evaluates all
+    members' skills in one batched forward a step, each member's noise drawn from its own
+    generator (:class:`SkillActionWrapper`), so member i gets what its env alone would compute.
+
+    ``forward(x)`` maps ``[obs, onehot]`` rows to a Gaussian ``(mean, std)``; ``bound(u, onehot)``
+    maps the Gaussian sample to the skill's action (tanh for DIAYN skills, the fitted range for
+    distilled ones); ``zscore(obs)``, if given, says how far out of the fitted states ``obs`` lies.
     """
 
     def __init__(self, forward: Callable[[torch.Tensor], tuple[torch.Tensor, torch.Tensor]], k: int, n: int,
-                 squash: bool, device: torch.device | str = "cpu"):
-        self.forward, self.k, self.n, self.squash = forward, k, n, squash
+                 bound: Callable[[torch.Tensor, torch.Tensor], torch.Tensor],
+                 zscore: Callable[[torch.Tensor], torch.Tensor] | None = None, device: torch.device | str = "cpu"):
+        self.forward, self.k, self.n, self.bound, self.zscore = forward, k, n, bound, zscore
         self.device = torch.device(device)
         self.onehots = torch.eye(k, device=self.device)
-        self.generator = torch.Generator(device=self.device).manual_seed(0)
-        self.deterministic = False
-
-    def reseed(self, seed: int) -> None:
-        self.generator.manual_seed(int(seed))
 
     @torch.no_grad()
-    def __call__(self, source_obs: np.ndarray) -> np.ndarray:
-        obs = torch.as_tensor(source_obs, dtype=torch.float32, device=self.device).expand(self.k, -1)
-        mean, std = self.forward(torch.cat([obs, self.onehots], dim=1))
-        if self.deterministic:
-            u = mean
-        else:
-            u = mean + std * torch.randn(mean.shape, generator=self.generator, device=self.device)
-        return (torch.tanh(u) if self.squash else u).cpu().numpy().astype(np.float64)
+    def __call__(self, source_obs: np.ndarray, noise: torch.Tensor | None = None) -> dict[str, np.ndarray]:
+        """``actions`` (M, k, n), float64, for ``source_obs`` (M, 17) and ``noise`` (M, k, n) (None: the means).
+
+        Also ``max_abs_zscore`` and ``max_abs_raw`` (M,): each row's largest input z-score and
+        largest action before ``bound`` (nan where not defined).
+        """
+        obs = torch.as_tensor(np.asarray(source_obs), dtype=torch.float32, device=self.device)
+        M = obs.shape[0]
+        x = torch.cat([obs.repeat_interleave(self.k, 0), self.onehots.repeat(M, 1)], dim=1)
+        mean, std = self.forward(x)
+        u = mean if noise is None else mean + std * noise.reshape(M * self.k, self.n)
+        onehots = x[:, -self.k:]
+        a = self.bound(u, onehots).reshape(M, self.k, self.n)
+        z = self.zscore(obs).abs().amax(-1) if self.zscore is not None else torch.full((M,), float("nan"))
+        return {"actions": a.cpu().numpy().astype(np.float64), "max_abs_zscore": z.cpu().numpy(),
+                "max_abs_raw": u.reshape(M, -1).abs().amax(-1).cpu().numpy()}
 
 
 def primitive_skills(diayn_dir: str | Path, device: str = "cpu") -> SkillSet:
@@ -90,11 +102,11 @@ def primitive_skills(diayn_dir: str | Path, device: str = "cpu") -> SkillSet:
         mean, log_std = actor(x)
         return mean, log_std.exp()
 
-    return SkillSet(forward, n_skills, agent.act_dim, squash=True, device=agent.device)
+    return SkillSet(forward, n_skills, agent.act_dim, bound=lambda u, _: torch.tanh(u), device=agent.device)
 
 
 def independent_skills(skills_dir: str | Path, device: str = "cpu") -> SkillSet:
-    """The |Z^| distilled independent skills pi^_theta(a^|s,z^) (unbounded Gaussian actions)."""
+    """The |Z^| distilled independent skills pi^_theta(a^|s,z^), inputs clipped and actions bounded (SkillNet)."""
     from ist.distill import load_skill_net
 
     net = load_skill_net(Path(skills_dir) / "skills.pt", device=device).eval()
@@ -103,11 +115,29 @@ def independent_skills(skills_dir: str | Path, device: str = "cpu") -> SkillSet:
     def forward(x: torch.Tensor):
         return net(x[:, :-n_skills], x[:, -n_skills:])
 
-    return SkillSet(forward, n_skills, act_dim, squash=False, device=device)
+    return SkillSet(forward, n_skills, act_dim, bound=net.bound, zscore=net.zscore, device=device)
+
+
+def load_skills(method: str, *, skills_dir=None, diayn_dir=None, device: str = "cpu") -> SkillSet | None:
+    """The skills a method composes or selects (None for ``sac``)."""
+    if method == "ist":
+        return independent_skills(skills_dir, device)
+    if method in ("pst", "pss"):
+        return primitive_skills(diayn_dir, device)
+    if method == "sac":
+        return None
+    raise ValueError(f"transfer.methods: unknown method {method!r}; allowed: {', '.join(METHODS)}")
 
 
 class SkillActionWrapper(gym.Wrapper):
-    """Maps the transfer policy's output to an env action through k skills (IST, PST or PSS)."""
+    """Maps the transfer policy's output to an env action through k skills (IST, PST or PSS).
+
+    The skills' noise comes from the wrapper's own generator, reseeded at every episode start,
+    so training is reproducible and a resumed run sees the same skill noise as an unbroken one.
+    ``deterministic`` makes every skill act with its mean (evaluation and GIFs). The largest
+    input z-score and skill action (before bounding) seen are kept in ``max_abs_zscore`` and
+    ``max_abs_skill_action``.
+    """
 
     def __init__(self, env: gym.Env, skills: SkillSet, mode: str):
         super().__init__(env)
@@ -116,36 +146,74 @@ class SkillActionWrapper(gym.Wrapper):
         self.skills, self.mode = skills, mode
         dim = skills.k + 1 if mode == "compose" else skills.k
         self.action_space = gym.spaces.Box(-1.0, 1.0, (dim,), dtype=np.float32)
-        self._source_obs: np.ndarray | None = None
+        self.generator = torch.Generator(device=skills.device).manual_seed(0)
+        self.deterministic = False
+        self.source_obs: np.ndarray | None = None
+        self.pending: np.ndarray | None = None  # this step's skill actions, when evaluated for many envs at once
+        self.max_abs_zscore, self.max_abs_skill_action = 0.0, 0.0
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         if seed is not None:
-            self.skills.reseed(seed)
+            self.generator.manual_seed(int(seed))
         obs, info = self.env.reset(seed=seed, options=options)
-        self._source_obs = obs[: envs.SOURCE_OBS_DIM]
+        self.source_obs = obs[: envs.SOURCE_OBS_DIM]
         return obs, info
 
+    def draw_noise(self) -> torch.Tensor | None:
+        """This step's skill noise (k, n) from the wrapper's generator; None when deterministic."""
+        if self.deterministic:
+            return None
+        return torch.randn((self.skills.k, self.skills.n), generator=self.generator, device=self.skills.device)
+
+    def take(self, out: dict[str, np.ndarray], row: int) -> np.ndarray:
+        """Keep row ``row`` of a :class:`SkillSet` result for the next step, noting its extremes."""
+        self.max_abs_zscore = max(self.max_abs_zscore, float(out["max_abs_zscore"][row]))
+        self.max_abs_skill_action = max(self.max_abs_skill_action, float(out["max_abs_raw"][row]))
+        self.pending = out["actions"][row]
+        return self.pending
+
     def step(self, action):
-        skill_actions = self.skills(self._source_obs)
+        if self.pending is None:  # alone: evaluate this env's skills (batch_skill_actions did it otherwise)
+            noise = self.draw_noise()
+            self.take(self.skills(self.source_obs[None], None if noise is None else noise[None]), 0)
+        skill_actions, self.pending = self.pending, None
         action = np.asarray(action, dtype=np.float64)
         env_action = compose(action, skill_actions) if self.mode == "compose" else select(action, skill_actions)
         obs, reward, terminated, truncated, info = self.env.step(env_action)
-        self._source_obs = obs[: envs.SOURCE_OBS_DIM]
+        self.source_obs = obs[: envs.SOURCE_OBS_DIM]
         info["env_action"] = env_action
         return obs, reward, terminated, truncated, info
 
 
-def make_method_env(method: str, family: str, geometry: dict, max_steps: int, *, skills_dir: str | Path | None = None,
-                    diayn_dir: str | Path | None = None, device: str = "cpu", **make_kw: Any) -> gym.Env:
-    """The target env as the method's policy sees it."""
+def batch_skill_actions(wrappers: Sequence[SkillActionWrapper], members: Sequence[int]) -> None:
+    """Evaluate the skills of the listed envs (which share one SkillSet) in one forward, before they step.
+
+    Each env's noise is drawn from its own generator in the order it would draw it alone, so every
+    env then steps with the skill actions it would compute itself (up to float rounding).
+    """
+    if not members:
+        return
+    skills = wrappers[members[0]].skills
+    if any(wrappers[i].skills is not skills or wrappers[i].deterministic for i in members):
+        raise ValueError("batch_skill_actions: the envs must share one SkillSet and sample their skills")
+    noise = torch.stack([wrappers[i].draw_noise() for i in members])
+    out = skills(np.stack([wrappers[i].source_obs for i in members]), noise)
+    for row, i in enumerate(members):
+        wrappers[i].take(out, row)
+
+
+def make_method_env(method: str, family: str, geometry: dict, max_steps: int, *, skills: SkillSet | None = None,
+                    skills_dir: str | Path | None = None, diayn_dir: str | Path | None = None, device: str = "cpu",
+                    **make_kw: Any) -> gym.Env:
+    """The target env as the method's policy sees it; ``skills`` (else loaded from the dirs) may be shared."""
+    if method not in METHODS:
+        raise ValueError(f"transfer.methods: unknown method {method!r}; allowed: {', '.join(METHODS)}")
     env = envs.make(family, max_steps=max_steps, **geometry, **make_kw)
     if method == "sac":
         return env
-    if method == "ist":
-        return SkillActionWrapper(env, independent_skills(skills_dir, device), "compose")
-    if method in ("pst", "pss"):
-        return SkillActionWrapper(env, primitive_skills(diayn_dir, device), "compose" if method == "pst" else "select")
-    raise ValueError(f"transfer.methods: unknown method {method!r}; allowed: {', '.join(METHODS)}")
+    if skills is None:
+        skills = load_skills(method, skills_dir=skills_dir, diayn_dir=diayn_dir, device=device)
+    return SkillActionWrapper(env, skills, "select" if method == "pss" else "compose")
 
 
 def sac_config(tp: dict, device: str, compile: bool = True) -> SACConfig:
@@ -160,22 +228,23 @@ def sac_config(tp: dict, device: str, compile: bool = True) -> SACConfig:
 
 def evaluate(env: gym.Env, agent: SAC, episodes: int, seed: int) -> list[dict]:
     """Deterministic episodes of the final policy (skills act with their means too)."""
-    skills = getattr(env, "skills", None)
-    if skills is not None:
-        skills.deterministic = True
+    low, high = env.action_space.low, env.action_space.high
+    act = lambda obs: low + (agent.act(obs, deterministic=True) + 1.0) * 0.5 * (high - low)  # noqa: E731
+    wrapped = isinstance(env, SkillActionWrapper)
+    if wrapped:
+        env.deterministic = True
     rows = []
     for ep in range(episodes):
-        obs, _ = env.reset(seed=seed + ep)
-        done, ret, length, info = False, 0.0, 0, {}
-        while not done:
-            low, high = env.action_space.low, env.action_space.high
-            a = agent.act(obs, deterministic=True)
-            obs, r, terminated, truncated, info = env.step(low + (a + 1.0) * 0.5 * (high - low))
-            ret, length, done = ret + float(r), length + 1, terminated or truncated
-        rows.append({"episode": ep, "return": ret, "length": length, "success": int(bool(info.get("success", False)))})
-    if skills is not None:
-        skills.deterministic = False
+        r = rollout(env, act, seed=seed + ep)
+        rows.append({"episode": ep, "return": r["return"], "length": r["length"], "success": int(r["success"])})
+    if wrapped:
+        env.deterministic = False
     return rows
+
+
+def run_seed(seed: int, level: str) -> int:
+    """The generator seed of the run (seed, level): the levels of one seed are independent samples."""
+    return int(np.random.SeedSequence([int(seed), zlib.crc32(level.encode())]).generate_state(1)[0] & 0x7FFFFFFF)
 
 
 def run_population(method: str, runs: Sequence[tuple[str, dict, int]], tp: dict, *, skills_dir=None, diayn_dir=None,
@@ -183,39 +252,48 @@ def run_population(method: str, runs: Sequence[tuple[str, dict, int]], tp: dict,
                    progress: str | None = None) -> list[dict[str, Any]]:
     """Several transfer runs of one method trained together, one :class:`ist.sac.PopulationSAC` member each.
 
-    ``runs`` lists ``(family, geometry, seed)``; member ``i`` trains on its own env with seed
-    ``runs[i][2]`` exactly as a run alone would (up to float rounding): ``tp['episodes']``
-    training episodes, then ``tp['eval_episodes']`` deterministic evaluation episodes. Returns one
-    dict a run: the member as a one-learner agent, the per-episode training log, the evaluation
-    log and the two success rates (the paper's: successful training episodes / all training
-    episodes; and the final policy's).
+    ``runs`` lists ``(family, geometry, seed)``; member ``i`` trains on its own env, its generators
+    seeded by ``run_seed(seed, level)``, exactly as a run alone would (up to float rounding):
+    ``tp['episodes']`` training episodes of at most ``tp['max_steps'][method]`` steps, then
+    ``tp['eval_episodes']`` deterministic evaluation episodes. The members' skills are one
+    network, evaluated for all members in one forward a step. Returns one dict a run: the member
+    as a one-learner agent, the per-episode training log, the evaluation log, the two success
+    rates (the paper's: successful training episodes / all training episodes; and the final
+    policy's) and, for skill methods, the largest input z-score and skill action it met.
     """
     if not runs:
         raise ValueError("run_population needs at least one (family, geometry, seed) run")
-    envs_ = [make_method_env(method, family, geometry, tp["max_steps"], skills_dir=skills_dir, diayn_dir=diayn_dir,
-                             device="cpu") for family, geometry, _ in runs]
+    max_steps = tp["max_steps"][method] if isinstance(tp["max_steps"], dict) else tp["max_steps"]
+    skills = load_skills(method, skills_dir=skills_dir, diayn_dir=diayn_dir, device="cpu")
+    envs_ = [make_method_env(method, family, geometry, max_steps, skills=skills) for family, geometry, _ in runs]
     dims = {(e.observation_space.shape[0], e.action_space.shape[0]) for e in envs_}
     if len(dims) != 1:
         raise ValueError(f"runs of one population need envs of one observation/action size, got {sorted(dims)}")
     (obs_dim, act_dim), = dims
-    agent = PopulationSAC(obs_dim, act_dim, sac_config(tp, device, compile), seeds=[seed for *_, seed in runs])
+    seeds = [run_seed(seed, level_name(family, geometry)) for family, geometry, seed in runs]
+    agent = PopulationSAC(obs_dim, act_dim, sac_config(tp, device, compile), seeds=seeds)
     episodes = tp["episodes"]
-    results = train_population(envs_, agent, episodes * tp["max_steps"], checkpoint_path=checkpoint_path,
+    before_step = (lambda live: batch_skill_actions(envs_, live)) if skills is not None else None
+    results = train_population(envs_, agent, episodes * max_steps, checkpoint_path=checkpoint_path,
                                checkpoint_every=tp["checkpoint_every"], episode_info_keys=("success",),
-                               progress=progress, stop=lambda eps: len(eps) >= episodes)
+                               progress=progress, stop=lambda eps: len(eps) >= episodes, before_step=before_step)
     out = []
-    for i, ((_, _, seed), env, result) in enumerate(zip(runs, envs_, results)):
+    for i, (member_seed, env, result) in enumerate(zip(seeds, envs_, results)):
         member = agent.member(i)
         log = result.episodes[:episodes]
-        eval_rows = evaluate(env, member, tp["eval_episodes"], seed=10_000 + seed)
+        eval_rows = evaluate(env, member, tp["eval_episodes"], seed=10_000 + member_seed)
         env.close()
-        out.append({
+        row = {
             "agent": member, "episodes": log, "eval": eval_rows,
             "success_rate": sum(e["success"] for e in log) / max(len(log), 1),
             "eval_success_rate": (sum(e["success"] for e in eval_rows) / len(eval_rows)) if eval_rows else float("nan"),
             "mean_return": float(np.mean([e["return"] for e in log])) if log else float("nan"),
             "steps": result.steps, "updates_per_s": result.updates_per_s, "members": len(runs),
-        })
+            "max_steps": max_steps, "run_seed": member_seed,
+        }
+        if isinstance(env, SkillActionWrapper):
+            row.update(max_abs_zscore=env.max_abs_zscore, max_abs_skill_action=env.max_abs_skill_action)
+        out.append(row)
     return out
 
 

@@ -28,9 +28,10 @@ def main() -> None:
 
     labels = {lvl: report.level_label(geom) for _, geom, lvl in levels}
     df = report.success_table(runs, methods, [(fam, lvl) for fam, _, lvl in levels], labels)
+    caps = ", ".join(f"{m.upper()} {tp['max_steps'][m]}" for m in methods)
     write_text("reports/table.md",
-        f"Success rate within {tp['episodes']} training episodes (seeds: {tp['seeds']}); '—' = never succeeded.\n\n"
-        + report.table_markdown(df))
+        f"Success rate within {tp['episodes']} training episodes (seeds: {tp['seeds']}; episode cap in steps: {caps}); "
+        "'—' = never succeeded.\n\n" + report.table_markdown(df))
     write_text("reports/table.csv", df.to_csv())
     write_json("reports/metrics.json", report.flat_metrics(runs))
 
@@ -66,10 +67,11 @@ def draw(params: dict, runs: list[dict], levels: list[tuple], labels: dict, fig:
 
         for fam, geom, lvl in levels:
             agent, meta = transfer.load_policy(f"data/transfer/ist/{lvl}/seed{tp['seeds'][0]}/policy.pt")
-            env = transfer.make_method_env("ist", fam, geom, tp["max_steps"], skills_dir="data/skills",
+            env = transfer.make_method_env("ist", fam, geom, tp["max_steps"]["ist"], skills_dir="data/skills",
                                            render_mode="rgb_array", width=320, height=240)
-            env.skills.deterministic = True
-            frames = render_frames(env, policy=lambda o: agent.act(o, deterministic=True), steps=tp["max_steps"], every=4)
+            env.deterministic = True
+            frames = render_frames(env, policy=lambda o: agent.act(o, deterministic=True), steps=tp["max_steps"]["ist"],
+                                   every=4)
             save_gif(frames, fig / f"ist_{lvl}.gif", fps=5)
             save_strip(frames, fig / f"ist_{lvl}.png", n=6)
 

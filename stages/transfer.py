@@ -43,10 +43,9 @@ def main(method: str) -> None:
             run_dir = out / level / f"seed{seed}"
             write_tsv(run_dir / "episodes.tsv", r["episodes"])
             write_tsv(run_dir / "eval.tsv", r["eval"], ["episode", "return", "length", "success"])
-            transfer.save_policy(run_dir / "policy.pt", r["agent"], method, family, geometry, tp["max_steps"])
+            transfer.save_policy(run_dir / "policy.pt", r["agent"], method, family, geometry, r["max_steps"])
             row = {"method": method, "family": family, "level": level, "seed": seed, "geometry": geometry,
-                   **{k: r[k] for k in ("success_rate", "eval_success_rate", "mean_return", "steps", "updates_per_s",
-                                        "members")}}
+                   **{k: v for k, v in r.items() if k not in ("agent", "episodes", "eval")}}
             write_json(run_dir / "summary.json", row)
             runs.append(row)
             print(f"transfer {method} {level} seed {seed}: success rate {100 * r['success_rate']:.1f}% "

@@ -28,7 +28,7 @@ def _fake_skills(k: int, n: int) -> SkillSet:
         z = x[:, -k:].argmax(1, keepdim=True).float()
         mean = 0.1 * (z + 1) * torch.ones(len(x), n) + 0.01 * x[:, :1]
         return mean, torch.full_like(mean, 0.3)
-    return SkillSet(forward, k, n, squash=True)
+    return SkillSet(forward, k, n, bound=lambda u, _: torch.tanh(u))
 
 
 @pytest.mark.parametrize("mode", ["compose", "select"])
@@ -42,9 +42,9 @@ def test_wrapper_sends_the_composite_or_selected_action_to_the_env(mode):
     for _ in range(5):
         a = rng.uniform(-1, 1, env.action_space.shape)
         # The skills' actions for this step, drawn from a copy of the wrapper's generator state.
-        state = skills.generator.get_state()
-        expected_skill_actions = skills(obs[:17])
-        skills.generator.set_state(state)
+        state = env.generator.get_state()
+        expected_skill_actions = skills(obs[None, :17], env.draw_noise()[None])["actions"][0]
+        env.generator.set_state(state)
         obs, _, _, _, info = env.step(a)
         expected = compose(a, expected_skill_actions) if mode == "compose" else expected_skill_actions[np.argmax(a)]
         np.testing.assert_allclose(info["env_action"], expected, atol=1e-12)
@@ -59,7 +59,7 @@ def test_skill_noise_is_reseeded_per_episode():
         env.reset(seed=7)
         runs.append([env.step(np.full(4, 0.5))[4]["env_action"] for _ in range(3)])
     np.testing.assert_array_equal(np.array(runs[0]), np.array(runs[1]))
-    skills.deterministic = True
+    env.deterministic = True
     env.reset(seed=1)
     a1 = env.step(np.full(4, 0.5))[4]["env_action"]
     env.reset(seed=2)
@@ -69,16 +69,81 @@ def test_skill_noise_is_reseeded_per_episode():
     np.testing.assert_allclose(a1, a2, atol=0.05)  # the means differ only through the state
 
 
-def test_runs_trained_as_one_population_match_runs_alone():
+def _distilled_skill_set(k: int = 3, clip: float = 5.0):
+    """A random SkillNet with bounds, as ist.transfer.independent_skills builds its SkillSet."""
+    from ist.distill import SkillNet
+
+    torch.manual_seed(0)
+    net = SkillNet(17, k, 6, [32]).eval()
+    net.set_normalisation(torch.zeros(17), 0.1 * torch.ones(17), torch.zeros(k, 6), torch.ones(k, 6))
+    net.set_bounds(clip, -2.0 * np.ones((k, 6)), 2.0 * np.ones((k, 6)))
+    fwd = lambda x: net(x[:, :-k], x[:, -k:])  # noqa: E731
+    return SkillSet(fwd, k, 6, bound=net.bound, zscore=net.zscore)
+
+
+def test_a_populations_batched_skill_actions_equal_each_envs_own():
+    """batch_skill_actions (one forward for all envs) gives every env the actions it computes alone."""
+    from ist.transfer import batch_skill_actions
+
+    skills = _distilled_skill_set()
+    levels = [("hch", {"d": 2.2, "h": 0.3}), ("hca", {"u": 8.0}), ("hcu", {"h": 0.25}), ("hch", {"d": 3.2, "h": 0.35})]
+    together = [SkillActionWrapper(make(f, max_steps=30, **g), skills, "compose") for f, g in levels]
+    alone = [SkillActionWrapper(make(f, max_steps=30, **g), skills, "compose") for f, g in levels]
+    for i, (a, b) in enumerate(zip(together, alone)):
+        a.reset(seed=i)
+        b.reset(seed=i)
+    rng = np.random.default_rng(1)
+    for step in range(25):
+        acts = rng.uniform(-1, 1, (len(levels), 4))
+        live = [i for i in range(len(levels)) if not (step > 10 and i == 2)]  # member 2 stops stepping
+        batch_skill_actions(together, live)
+        for i in live:
+            _, _, _, _, info_t = together[i].step(acts[i])
+            _, _, _, _, info_a = alone[i].step(acts[i])
+            np.testing.assert_allclose(info_t["env_action"], info_a["env_action"], rtol=1e-5, atol=1e-6)
+    for a, b in zip(together, alone):
+        assert a.max_abs_zscore == pytest.approx(b.max_abs_zscore, rel=1e-5)
+        assert a.max_abs_skill_action == pytest.approx(b.max_abs_skill_action, rel=1e-5)
+        assert a.max_abs_zscore > 5.0  # the target envs lie outside the states the net was fitted on
+        a.close()
+        b.close()
+
+
+def test_distilled_skill_actions_stay_in_the_fitted_range_on_the_target_envs():
+    skills = _distilled_skill_set()
+    env = SkillActionWrapper(make("hcu", max_steps=40, h=0.25), skills, "compose")
+    env.reset(seed=0)
+    for _ in range(40):
+        env.step(np.full(4, 0.3))
+        a = skills(env.source_obs[None], 10.0 * env.draw_noise()[None])["actions"]  # even with 10x the noise
+        assert np.all(np.abs(a) <= 2.0)
+    assert env.max_abs_zscore > 5.0
+    out = skills(np.full((1, 17), 50.0), torch.zeros(1, 3, 6))
+    assert np.all(np.abs(out["actions"]) <= 2.0) and out["max_abs_zscore"][0] == pytest.approx(500.0)
+    env.close()
+
+
+def test_each_level_of_a_seed_gets_its_own_generators():
+    from ist.transfer import run_seed
+
+    seeds = {run_seed(0, lvl) for lvl in ("hch_d2.2_h0.3", "hch_d3.2_h0.3", "hch_d3.2_h0.35", "hca_u8")}
+    assert len(seeds) == 4 and run_seed(0, "hca_u8") == run_seed(0, "hca_u8") != run_seed(1, "hca_u8")
+
+
+@pytest.mark.parametrize("method", ["sac", "ist"])
+def test_runs_trained_as_one_population_match_runs_alone(method, tmp_path):
+    from ist.distill import SkillNet, save_skill_net
     from ist.transfer import run, run_population
 
+    torch.manual_seed(0)
+    save_skill_net(tmp_path / "skills.pt", SkillNet(17, 3, 6, [16]))
     tp = {"episodes": 2, "eval_episodes": 1, "max_steps": 30, "hidden_sizes": [32, 32], "lr": 1e-3, "gamma": 0.99,
           "tau": 0.02, "batch_size": 16, "buffer_size": 200, "learning_starts": 20, "alpha": "auto",
           "checkpoint_every": 1000, "dtype": "float32"}
     plan = [("hch", {"d": 2.2, "h": 0.3}, 0), ("hcu", {"h": 0.25}, 1)]
-    together = run_population("sac", plan, tp, device="cpu", compile=False)
+    together = run_population(method, plan, tp, device="cpu", compile=False, skills_dir=tmp_path)
     for (family, geometry, seed), r in zip(plan, together):
-        alone = run("sac", family, geometry, seed, tp, device="cpu", compile=False)
+        alone = run(method, family, geometry, seed, tp, device="cpu", compile=False, skills_dir=tmp_path)
         assert r["members"] == 2 and alone["members"] == 1
         assert [e["length"] for e in r["episodes"]] == [e["length"] for e in alone["episodes"]] == [30, 30]
         np.testing.assert_allclose([e["return"] for e in r["episodes"]], [e["return"] for e in alone["episodes"]],

@@ -94,7 +94,8 @@ def train_population(envs: Sequence[gym.Env], agent: PopulationSAC, total_steps:
                      checkpoint_path: str | Path | None = None, checkpoint_every: int = 10_000,
                      episode_info_keys: Sequence[str] = ("success",), progress: str | None = None,
                      stop: Callable[[list[dict]], bool] | Sequence[Callable | None] | None = None,
-                     relabel: Callable[[Batch], Batch] | None = None) -> list[TrainResult]:
+                     relabel: Callable[[Batch], Batch] | None = None,
+                     before_step: Callable[[list[int]], None] | None = None) -> list[TrainResult]:
     """:func:`train` for a population: member ``i`` learns on ``envs[i]`` with seed ``agent.seeds[i]``.
 
     Every member follows :func:`train`'s rules on its own: its own step and episode counters,
@@ -103,21 +104,24 @@ def train_population(envs: Sequence[gym.Env], agent: PopulationSAC, total_steps:
     all members past their warm-up; a member that stopped is left out of every later step. A
     checkpoint holds, for each member, a snapshot taken at that member's own first episode end
     after every ``checkpoint_every`` of its steps, so members whose episodes end at different
-    steps resume exactly too. ``relabel`` sees the stacked (M, B, ·) batch.
+    steps resume exactly too. ``relabel`` sees the stacked (M, B, ·) batch. ``before_step(live)``,
+    if given, is called with the live members' indices just before their envs step (the transfer
+    methods evaluate all members' skills there in one batched forward).
     """
     if len(envs) != agent.members:
         raise ValueError(f"train_population: {len(envs)} envs for a population of {agent.members} members")
     stops = list(stop) if isinstance(stop, (list, tuple)) else [stop] * agent.members
     return _train_loop(list(envs), agent, total_steps, agent.seeds, relabel=relabel, checkpoint_path=checkpoint_path,
                        checkpoint_every=checkpoint_every, episode_info_keys=episode_info_keys, progress=progress,
-                       stop=stops)
+                       stop=stops, before_step=before_step)
 
 
 
 def _train_loop(envs: list[gym.Env], agent: SAC, total_steps: int, seeds: Sequence[int], *,
                 relabel, checkpoint_path, checkpoint_every: int, episode_info_keys: Sequence[str],
                 progress: str | None, stop: list, extra_state: dict[str, Any] | None = None,
-                postfix: Callable[[], dict] | None = None) -> list[TrainResult]:
+                postfix: Callable[[], dict] | None = None,
+                before_step: Callable[[list[int]], None] | None = None) -> list[TrainResult]:
     """The one SAC training loop, for one learner or a population (see :func:`train`)."""
     extra_state = extra_state or {}
     _check_loop_args(agent, total_steps, checkpoint_every, extra_state)
@@ -148,6 +152,8 @@ def _train_loop(envs: list[gym.Env], agent: SAC, total_steps: int, seeds: Sequen
 
             # 2. step every live env; the buffer stores the policy-space action and `terminated`
             #    only (time-limit truncations bootstrap)
+            if before_step is not None:
+                before_step(live)
             ended: dict[int, tuple[bool, dict]] = {}
             for i in live:
                 m = members[i]
