@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import math
 
 import gymnasium as gym
@@ -14,6 +15,7 @@ from ist.sac import (
     SAC,
     Adam,
     Batch,
+    PopulationSAC,
     ReplayBuffer,
     SACConfig,
     actor_loss,
@@ -230,6 +232,88 @@ def test_compiled_update_equals_eager():
         for pe, pc in zip(getattr(eager, mod).parameters(), getattr(compiled, mod).parameters()):
             torch.testing.assert_close(pc, pe, rtol=1e-4, atol=1e-5)
     torch.testing.assert_close(compiled.log_alpha, eager.log_alpha)
+
+
+# ----------------------------------------------------------------------------- bf16: output layers in fp32
+#
+# Under bf16 autocast the hidden layers round to bf16, but a Q value near 1,000 must not sit on
+# bf16's grid (steps of 4 there, of 8 from 1,024 to 2,048), nor an actor head's output on its grid: the output layers run
+# in fp32. One learner (None) and a population of 2; eager, and the critic also compiled.
+
+
+def _bf16_agent(members: int | None) -> SAC:
+    cfg = SACConfig(**{**SMALL, "hidden_sizes": (64, 64), "dtype": "bfloat16"})
+    return SAC(5, 2, cfg, seed=0) if members is None else PopulationSAC(5, 2, cfg, seeds=range(members))
+
+
+def _bf16_inputs(agent: SAC, batch: int = 256) -> tuple[torch.Tensor, torch.Tensor]:
+    g = torch.Generator().manual_seed(1)
+    lead = (agent.members,) if isinstance(agent, PopulationSAC) else ()
+    return torch.randn(*lead, batch, 5, generator=g), torch.rand(*lead, batch, 2, generator=g) * 2 - 1
+
+
+@pytest.mark.parametrize("members", [None, 2])
+def test_bf16_critic_error_near_1000_is_the_error_near_1(members):
+    agent = _bf16_agent(members)
+    obs, act = _bf16_inputs(agent)
+
+    def error(shift: float) -> float:  # |bf16 forward - fp32 forward| of the critics, outputs shifted by `shift`
+        qf = copy.deepcopy(agent.qf)
+        with torch.no_grad():
+            qf.biases[-1].add_(shift)
+            ref = qf(obs, act)
+            with agent._autocast():
+                q = qf(obs, act)
+        assert q.dtype == torch.float32 and (ref - shift).abs().max() < 5
+        return (q - ref).abs().max().item()
+
+    near_1, near_1000 = error(1.0), error(1000.0)
+    assert 0 < near_1 < 0.05  # the hidden layers did run in bf16
+    assert near_1000 <= 1.5 * near_1 + 1e-3  # bf16 output: up to 2 (half a step of 4)
+
+
+@pytest.mark.parametrize("members,compiled", [(None, False), (2, False), (2, True)])
+def test_bf16_critic_keeps_the_spread_of_q_values_near_1000(members, compiled):
+    agent = _bf16_agent(members)
+    obs, act = _bf16_inputs(agent)
+    qf = copy.deepcopy(agent.qf)
+    with torch.no_grad():  # last layer rescaled: each critic's Q values are 1,000 +- 0.2 in fp32
+        q = qf(obs, act)
+        qf.weights[-1].mul_((0.4 / (q.amax(-1) - q.amin(-1)))[..., None, None])
+        q = qf(obs, act)
+        qf.biases[-1].add_((1000.0 - (q.amax(-1) + q.amin(-1)) / 2)[..., None, None])
+        ref = qf(obs, act)
+        forward = torch.compile(qf) if compiled else qf
+        with agent._autocast():
+            q16 = forward(obs, act)
+    assert (ref - 1000).abs().max() < 0.201 and ((ref.amax(-1) - ref.amin(-1)) > 0.399).all()
+    assert q16.dtype == torch.float32
+    # bf16 rounds every value in [998, 1002) to 1,000: the spread would collapse to one value
+    assert min(len(torch.unique(row)) for row in q16.reshape(-1, q16.shape[-1])) > q16.shape[-1] // 2
+    torch.testing.assert_close(q16, ref, rtol=0, atol=0.02)
+
+
+@pytest.mark.parametrize("members", [None, 2])
+def test_bf16_actor_heads_are_not_on_the_bf16_grid(members):
+    agent = _bf16_agent(members)
+    obs, _ = _bf16_inputs(agent)
+    actor, a = copy.deepcopy(agent.actor), agent.act_dim
+    with torch.no_grad():  # the raw log-std: 1.5 + O(0.003), where bf16 steps are 2^-7 = 0.0078
+        if members is None:
+            actor.log_std.weight.mul_(0.01)
+            actor.log_std.bias.fill_(1.5)
+        else:
+            actor.weights[-1][..., a:].mul_(0.01)
+            actor.biases[-1][..., a:].fill_(1.5)
+        ref_mean, ref_log_std = actor(obs)
+        with agent._autocast():
+            mean, log_std = actor(obs)
+    assert mean.dtype == log_std.dtype == torch.float32
+    assert (mean == mean.bfloat16().float()).float().mean() < 0.1  # bf16 output: every one on the grid
+    cols = log_std.reshape(-1, obs.shape[-2], a).transpose(-1, -2).reshape(-1, obs.shape[-2])
+    assert min(len(torch.unique(c)) for c in cols) > obs.shape[-2] // 2  # bf16 output: 2 or 3 values
+    torch.testing.assert_close(mean, ref_mean, rtol=0.02, atol=0.02)
+    torch.testing.assert_close(log_std, ref_log_std, rtol=0.02, atol=0.02)
 
 
 # ----------------------------------------------------------------------------- training

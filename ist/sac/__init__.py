@@ -69,6 +69,7 @@ from ist.sac.nets import (
     Actor,
     StackedActor,
     TwinQ,
+    fp32_baddbmm,
     mlp,
     squash_log_std,
     squashed_sample,
@@ -78,8 +79,9 @@ from ist.sac.optim import Adam
 from ist.sac.population import PopulationSAC
 
 __all__ = [
-    "LOG_STD_MAX", "LOG_STD_MIN", "Actor", "Adam", "Batch", "PopulationSAC", "ReplayBuffer", "SAC", "SACConfig",
-    "StackedActor", "TrainResult", "TwinQ", "actor_loss", "check_box_action_space", "critic_loss", "episode_seed",
-    "keep_freed_memory", "main", "mlp", "q_target", "resolve_device", "squash_log_std", "squashed_sample",
-    "tanh_gaussian_log_prob", "temperature_loss", "train", "train_population",
+    "LOG_STD_MAX", "LOG_STD_MIN", "Actor", "Adam", "Batch", "PopulationSAC", "ReplayBuffer", "SAC",
+    "SACConfig", "StackedActor", "TrainResult", "TwinQ", "actor_loss", "check_box_action_space",
+    "critic_loss", "episode_seed", "fp32_baddbmm", "keep_freed_memory", "main", "mlp", "q_target",
+    "resolve_device", "squash_log_std", "squashed_sample", "tanh_gaussian_log_prob", "temperature_loss",
+    "train", "train_population",
 ]

@@ -2,7 +2,10 @@
 
 Stacked networks hold their layers as weights ``(..., in, out)`` and biases ``(..., 1, out)`` and
 apply them with ``torch.baddbmm``, so both critics (and the networks of M learners) cost one
-batched product per layer. Outputs are fp32, also under autocast.
+batched product per layer. Under bf16 autocast the hidden layers run in bf16 but every output
+layer (the critics' last product, the actors' mean and log-std heads) runs in fp32 outside
+autocast (:func:`fp32_baddbmm`): a bf16 Q value near 1,000 would sit on a grid of steps of 4
+(of 8 from 1,024 to 2,048). In fp32 those layers are the same ops as before, bit for bit.
 """
 
 from __future__ import annotations
@@ -26,6 +29,17 @@ def mlp(sizes: Sequence[int]) -> nn.Sequential:
         if i < len(sizes) - 2:
             layers.append(nn.ReLU())
     return nn.Sequential(*layers)
+
+
+def fp32_baddbmm(b: torch.Tensor, x: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
+    """``b + x @ w`` (batched) in fp32 outside autocast: an output layer keeps fp32 resolution under bf16.
+
+    Its inputs may be bf16 (the hidden layers under autocast); the product, sum and result are
+    fp32. The output layers are 256 -> 1 or 256 -> 2 act_dim, so this costs nothing. Without
+    autocast and with fp32 inputs it is exactly ``torch.baddbmm(b, x, w)``.
+    """
+    with torch.autocast(x.device.type, enabled=False):
+        return torch.baddbmm(b.float(), x.float(), w.float())
 
 
 def squash_log_std(raw: torch.Tensor) -> torch.Tensor:
@@ -61,7 +75,9 @@ class Actor(nn.Module):
 
     def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         h = self.trunk(obs)
-        return self.mean(h).float(), squash_log_std(self.log_std(h).float())  # fp32 out, also under autocast
+        with torch.autocast(h.device.type, enabled=False):  # the heads in fp32, also under autocast
+            h = h.float()
+            return self.mean(h), squash_log_std(self.log_std(h))
 
     def sample(self, obs: torch.Tensor, noise: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Reparameterised action ``tanh(mean + std * noise)`` and its log-probability, shape (B,)."""
@@ -95,10 +111,10 @@ class StackedActor(nn.Module):
         x = obs
         n = len(self.weights)
         for i, (w, b) in enumerate(zip(self.weights, self.biases)):
-            x = torch.baddbmm(b, x, w)
             if i < n - 1:
-                x = F.relu(x)
-        x = x.float()
+                x = F.relu(torch.baddbmm(b, x, w))
+            else:  # the mean and log-std heads, in fp32 also under autocast
+                x = fp32_baddbmm(b, x, w)
         return x[..., : self.act_dim], squash_log_std(x[..., self.act_dim:])
 
     def sample(self, obs: torch.Tensor, noise: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -169,7 +185,9 @@ class TwinQ(nn.Module):
         for i, (w, b) in enumerate(zip(self.weights, self.biases)):
             if detach_params:
                 w, b = w.detach(), b.detach()
-            x = torch.baddbmm(b.reshape(-1, *b.shape[-2:]), x, w.reshape(-1, *w.shape[-2:]))
+            b, w = b.reshape(-1, *b.shape[-2:]), w.reshape(-1, *w.shape[-2:])
             if i < n - 1:
-                x = F.relu(x)
-        return x.float().reshape(*lead, -1)
+                x = F.relu(torch.baddbmm(b, x, w))
+            else:  # the Q values, in fp32 also under autocast
+                x = fp32_baddbmm(b, x, w)
+        return x.reshape(*lead, -1)
