@@ -116,7 +116,6 @@ def train_population(envs: Sequence[gym.Env], agent: PopulationSAC, total_steps:
                        stop=stops, before_step=before_step)
 
 
-
 def _train_loop(envs: list[gym.Env], agent: SAC, total_steps: int, seeds: Sequence[int], *,
                 relabel, checkpoint_path, checkpoint_every: int, episode_info_keys: Sequence[str],
                 progress: str | None, stop: list, extra_state: dict[str, Any] | None = None,
