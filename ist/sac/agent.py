@@ -124,6 +124,11 @@ class SAC:
         """Add one transition to member ``i``'s replay buffer."""
         self.buffer.add(obs, act, rew, next_obs, terminated)
 
+    def store_many(self, members: Sequence[int], obs, act, rew, next_obs, terminated) -> None:
+        """One transition for each listed member: row ``r`` of every array belongs to ``members[r]``."""
+        for r, i in enumerate(members):
+            self.store(i, obs[r], act[r], rew[r], next_obs[r], terminated[r])
+
     def learn(self, members: Sequence[int], relabel: Callable[[Batch], Batch] | None = None) -> None:
         """One gradient step of the listed members, each on a batch from its own buffer."""
         batch = self.sample_batch()

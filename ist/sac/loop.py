@@ -154,15 +154,18 @@ def _train_loop(envs: list[gym.Env], agent: SAC, total_steps: int, seeds: Sequen
             if before_step is not None:
                 before_step(live)
             ended: dict[int, tuple[bool, dict]] = {}
+            stored = ([], [], [], [], [])  # obs, action, reward, next obs, terminated of each live member
             for i in live:
                 m = members[i]
                 next_obs, reward, terminated, truncated, info = m.env.step(_to_env_action(actions[i], m.space))
-                agent.store(i, m.obs, actions[i], float(reward), next_obs, bool(terminated))
+                for column, v in zip(stored, (m.obs, actions[i], float(reward), next_obs, bool(terminated))):
+                    column.append(v)
                 m.obs = next_obs
                 m.step += 1
                 m.ep_return += float(reward)
                 m.ep_length += 1
                 ended[i] = (terminated or truncated, info)
+            agent.store_many(live, *stored)
 
             # 3. learn: one batched gradient step of every member past its warm-up, updates_per_step times
             learners = [i for i in live if members[i].step > cfg.learning_starts]

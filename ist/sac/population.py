@@ -86,6 +86,20 @@ class PopulationSAC(SAC):
     def store(self, i: int, obs, act, rew, next_obs, terminated) -> None:
         self.buffers[i].add(obs, act, rew, next_obs, terminated)
 
+    def store_many(self, members: Sequence[int], obs, act, rew, next_obs, terminated) -> None:
+        """One transition for each listed member (rows of the arrays), one indexed write per field.
+
+        Stores exactly what :meth:`store` would, member by member.
+        """
+        rows = torch.as_tensor(list(members), dtype=torch.long, device=self.device)
+        slots = torch.as_tensor([self.buffers[i].ptr for i in members], dtype=torch.long, device=self.device)
+        for k, v in zip(ReplayBuffer.FIELDS, (obs, act, rew, next_obs, terminated)):
+            self._storage[k][rows, slots] = torch.as_tensor(np.asarray(v, dtype=np.float32), device=self.device)
+        for i in members:
+            buf = self.buffers[i]
+            buf.ptr = (buf.ptr + 1) % buf.capacity
+            buf.size = min(buf.size + 1, buf.capacity)
+
     # -- learning
 
     def sample_batch(self, members: Sequence[int] | None = None) -> Batch:
