@@ -43,9 +43,9 @@ OBS_DIM, ACT_DIM, HIDDEN, BATCH = 17, 6, 256, 256
 
 
 class SoftQNetwork(nn.Module):
-    def __init__(self, obs_dim: int = OBS_DIM):
+    def __init__(self, obs_dim: int = OBS_DIM, act_dim: int = ACT_DIM):
         super().__init__()
-        self.fc1 = nn.Linear(obs_dim + ACT_DIM, HIDDEN)
+        self.fc1 = nn.Linear(obs_dim + act_dim, HIDDEN)
         self.fc2 = nn.Linear(HIDDEN, HIDDEN)
         self.fc3 = nn.Linear(HIDDEN, 1)
 
@@ -57,12 +57,12 @@ class SoftQNetwork(nn.Module):
 
 
 class BaselineActor(nn.Module):
-    def __init__(self, obs_dim: int = OBS_DIM):
+    def __init__(self, obs_dim: int = OBS_DIM, act_dim: int = ACT_DIM):
         super().__init__()
         self.fc1 = nn.Linear(obs_dim, HIDDEN)
         self.fc2 = nn.Linear(HIDDEN, HIDDEN)
-        self.fc_mean = nn.Linear(HIDDEN, ACT_DIM)
-        self.fc_logstd = nn.Linear(HIDDEN, ACT_DIM)
+        self.fc_mean = nn.Linear(HIDDEN, act_dim)
+        self.fc_logstd = nn.Linear(HIDDEN, act_dim)
 
     def forward(self, x):
         x = F.relu(self.fc1(x))
@@ -85,22 +85,23 @@ class BaselineSAC:
 
     def __init__(self, data: dict[str, torch.Tensor], seed: int = 0):
         torch.manual_seed(seed)
-        obs_dim = data["obs"].shape[1]
-        self.actor = BaselineActor(obs_dim)
-        self.qf1, self.qf2 = SoftQNetwork(obs_dim), SoftQNetwork(obs_dim)
-        self.qf1_target, self.qf2_target = SoftQNetwork(obs_dim), SoftQNetwork(obs_dim)
+        dims = data["obs"].shape[1], data["act"].shape[1]
+        self.actor = BaselineActor(*dims)
+        self.qf1, self.qf2 = SoftQNetwork(*dims), SoftQNetwork(*dims)
+        self.qf1_target, self.qf2_target = SoftQNetwork(*dims), SoftQNetwork(*dims)
         self.qf1_target.load_state_dict(self.qf1.state_dict())
         self.qf2_target.load_state_dict(self.qf2.state_dict())
         self.q_optimizer = torch.optim.Adam(list(self.qf1.parameters()) + list(self.qf2.parameters()), lr=1e-3)
         self.actor_optimizer = torch.optim.Adam(list(self.actor.parameters()), lr=3e-4)
-        self.target_entropy = -float(ACT_DIM)
+        self.target_entropy = -float(dims[1])
         self.log_alpha = torch.zeros(1, requires_grad=True)
         self.alpha = self.log_alpha.exp().item()
         self.a_optimizer = torch.optim.Adam([self.log_alpha], lr=3e-4)
         self.data, self.gen, self.gamma, self.tau = data, torch.Generator().manual_seed(seed), 0.99, 0.005
 
-    def sample(self) -> tuple[torch.Tensor, ...]:
-        idx = torch.randint(0, self.data["obs"].shape[0], (BATCH,), generator=self.gen)
+    def sample(self, size: int | None = None) -> tuple[torch.Tensor, ...]:
+        """A batch from the first ``size`` rows of the data (default: all)."""
+        idx = torch.randint(0, self.data["obs"].shape[0] if size is None else size, (BATCH,), generator=self.gen)
         return tuple(self.data[k][idx] for k in ("obs", "act", "rew", "next_obs", "terminated"))
 
     def update(self, batch: tuple[torch.Tensor, ...] | None = None):
