@@ -5,27 +5,29 @@ stages:
     cmd: python stages/pretrain_diayn.py
     deps:
       - stages/pretrain_diayn.py
-      - ist/sac.py
+      - ist/sac
       - ist/diayn.py
       - ist/envs.py
+      - ist/gl.py
+      - ist/rollout.py
+      - ist/collect.py
+      - ist/ica.py
     params:
       - seed
       - device
       - compile
       - pretrain
     outs:
-      - data/diayn:
-          persist: true
-      - reports/figures/skills:
+      - data/diayn:          # the pretrained skills travel with the repository (git, not the DVC cache)
           cache: false
           persist: true
-      - reports/figures/skills.png:
-          cache: false
     metrics:
       - reports/diayn.json:
           cache: false
     plots:
       - reports/plots/diayn.tsv:
+          cache: false
+      - reports/diayn_length.tsv:
           cache: false
 
   collect_states_actions:
@@ -33,6 +35,10 @@ stages:
     deps:
       - stages/collect_states_actions.py
       - ist/collect.py
+      - ist/diayn.py
+      - ist/sac
+      - ist/envs.py
+      - ist/gl.py
       - data/diayn
     params:
       - seed
@@ -50,6 +56,8 @@ stages:
     deps:
       - stages/pca_fastica.py
       - ist/ica.py
+      - ist/collect.py
+      - ist/report.py
       - data/collect
     params:
       - seed
@@ -94,8 +102,13 @@ stages:
     deps:
       - stages/transfer.py
       - ist/transfer.py
-      - ist/sac.py
+      - ist/sac
       - ist/envs.py
+      - ist/gl.py
+      - ist/rollout.py
+      - ist/distill.py
+      - ist/diayn.py
+      - ist/params.py
       - data/diayn
       - data/skills
     params:
@@ -114,10 +127,19 @@ stages:
       - stages/tables.py
       - ist/report.py
       - ist/render.py
+      - ist/envs.py
+      - ist/gl.py
+      - ist/transfer.py
+      - ist/diayn.py
       - data/transfer
+      - data/diayn
+      - reports/diayn_length.tsv
     params:
       - transfer
       - envs
+      - pretrain.n_skills
+      - pretrain.gifs
+      - pretrain.episode_steps
     outs:
       - reports/table.md:
           cache: false
@@ -127,6 +149,13 @@ stages:
           cache: false
           persist: true
       - reports/figures/envs.png:
+          cache: false
+      - reports/figures/skills:
+          cache: false
+          persist: true
+      - reports/figures/skills.png:
+          cache: false
+      - reports/figures/diayn_length.png:
           cache: false
       - reports/plots/transfer:
           cache: false

@@ -10,6 +10,7 @@ compile: true      # torch.compile the SAC update (faster; the same numbers as e
 pretrain:          # DIAYN on the source env hc (paper Sec. 3, Eq. 1-2)
   n_skills: 6            # |Z|, primitive skills (paper: 6)
   steps: 100000          # env steps of DIAYN training (DIAYN paper: millions; 100k separates 6 skills)
+  milestones: [50000]    # steps at which the skills are also measured (reports/diayn_length.tsv), each < steps
   episode_steps: 250     # steps per DIAYN episode; a skill is drawn per episode
   hidden_sizes: [256, 256]       # policy and Q networks
   disc_hidden_sizes: [256, 256]  # discriminator q(z|s')

@@ -1,15 +1,18 @@
 """DIAYN skill discovery (Eysenbach et al. 2018; the paper's Sec. 3.2, Eq. 2) on top of ist.sac.
 
-The skill policy pi(a|s,z) is a plain SAC agent whose observation is the source observation
-followed by the one-hot skill z (drawn once per episode by :class:`SkillEnv`). A discriminator
-q(z|s') sees the source observation of the next state. Rewards are computed when a batch is
-sampled, with the current discriminator (the replay buffer keeps the env's reward, which is
-ignored), as in the original DIAYN:
+The skill policy pi(a|s,z) is a SAC agent (:class:`DIAYNAgent`) whose observation is the
+source observation followed by the one-hot skill z (drawn once per episode by :class:`SkillEnv`).
+A discriminator q(z|f(s')) sees features f of the next state's source observation: all of it in
+the paper's DIAYN (``full``), or only velocities, the DIAYN paper's f(s) variant
+(:data:`DISC_FEATURES`). Rewards are computed inside each update, on the sampled batch, with the
+current discriminator (the replay buffer keeps the env's reward, which is ignored), as in the
+original DIAYN:
 
-    r = log q(z | s') - log p(z),   p(z) uniform = 1/|Z|
+    r = log q(z | f(s')) - log p(z),   p(z) uniform = 1/|Z|
 
 so a perfect discriminator pays log |Z| per step and a uniform one pays 0. SAC's entropy
-term (Eq. 1) is the fixed scale ``alpha``.
+term (Eq. 1) is the fixed scale ``alpha``. The discriminator step, the rewards and the SAC update
+are one compiled graph (benchmarks/diayn_update.py).
 """
 
 from __future__ import annotations
@@ -245,6 +248,38 @@ def skill_metrics(ev: dict[str, Any], ev_sampled: dict[str, Any]) -> dict[str, f
     return metrics
 
 
+def skill_spectra(agent: SAC, n_skills: int, seed: int, L: int = 2, K: int = 20) -> dict[str, list[float]]:
+    """PCA shares of the skills' actions on their own key states (Eq. 3-4, as pca_fastica computes them).
+
+    ``pca_shares`` on the K-sample actions, ``pca_mean_shares`` on the per-state means; L trajectories
+    of :data:`EVAL_STEPS` states a skill (smaller L and K than the pipeline's collection: a quick look).
+    """
+    from ist import collect, ica
+
+    policy = skill_policy(agent, n_skills)
+    states, _ = collect.collect_states(lambda: make_source_env(EVAL_STEPS), policy, n_skills, L, EVAL_STEPS,
+                                       seed=seed, sampling="skills")
+    sp = ica.action_spectra(collect.collect_actions(states, policy, n_skills, K))
+    return {"pca_shares": [float(x) for x in sp["samples"]["shares"]],
+            "pca_mean_shares": [float(x) for x in sp["means"]["shares"]]}
+
+
+def milestone_row(agent: "DIAYNAgent", steps: int, n_skills: int, episodes: int, seed: int) -> dict[str, float]:
+    """What a pretraining milestone records: accuracy, each skill's velocity and distance, the PCA shares."""
+    ev = evaluate_skills(lambda: make_source_env(EVAL_STEPS), agent, agent.disc, n_skills, episodes, seed=seed)
+    row: dict[str, float] = {"steps": steps, "disc_accuracy": ev["accuracy"],
+                             "moving_skills": sum(abs(r["velocity"]) >= MOVING for r in ev["per_skill"])}
+    for r in ev["per_skill"]:
+        row[f"skill{r['skill']}_velocity"] = r["velocity"]
+    for r in ev["per_skill"]:
+        row[f"skill{r['skill']}_distance"] = r["distance"]
+    sp = skill_spectra(agent, n_skills, seed)
+    for key in ("pca_shares", "pca_mean_shares"):
+        for i, x in enumerate(sp[key], 1):
+            row[f"{key[:-1]}_{i}"] = x
+    return row
+
+
 def sac_config(pre: dict, device: str, compile: bool = True) -> SACConfig:
     """The SAC hyperparameters of DIAYN, from the ``pretrain`` params group."""
     return SACConfig(
@@ -262,8 +297,11 @@ def make_source_env(episode_steps: int) -> gym.Env:
 
 
 def train_diayn(pre: dict, *, seed: int, device: str = "auto", compile: bool = True, checkpoint_path=None,
-                progress: bool = True):
+                progress: bool = True, steps: int | None = None):
     """Train |Z| = ``pre['n_skills']`` DIAYN skills on ``hc``; returns (DIAYNAgent, training result).
+
+    ``steps`` (default ``pre['steps']``) is the total to reach: called again with more steps and the
+    same checkpoint, training goes on from where it stopped (at an episode end: as if unbroken).
 
     The episode log rows carry the SAC episode fields plus the running discriminator accuracy
     and the policy's entropy at the episode's end. Resumes from ``checkpoint_path`` when it exists.
@@ -282,7 +320,7 @@ def train_diayn(pre: dict, *, seed: int, device: str = "auto", compile: bool = T
         return False
 
     result = train(
-        env, agent, pre["steps"], seed=seed, checkpoint_path=checkpoint_path,
+        env, agent, pre["steps"] if steps is None else steps, seed=seed, checkpoint_path=checkpoint_path,
         checkpoint_every=pre["checkpoint_every"], episode_info_keys=("skill",),
         progress="pretrain_diayn" if progress else None,
         postfix=lambda: {"disc_acc": f"{float(agent.accuracy):.2f}"}, stop=on_episode_end,
@@ -323,8 +361,8 @@ def load_discriminator(path, device: str = "cpu") -> Discriminator:
 
 
 def render_skill_gifs(agent: SAC, pre: dict, out_dir, steps: int = 150, every: int = 2) -> list:
-    steps = min(steps, pre["episode_steps"])
     """One offscreen-rendered GIF per skill (deterministic actions), into ``out_dir/skill_<z>.gif``."""
+    steps = min(steps, pre["episode_steps"])
     from ist.envs import make
     from ist.render import render_frames, save_gif
 

@@ -135,6 +135,13 @@ def _max_steps(key: str, v: Any) -> dict[str, int]:
     return {m: v for m in METHODS}
 
 
+def _milestones(key: str, v: Any) -> list[int]:
+    if not isinstance(v, list) or any(isinstance(x, bool) or not isinstance(x, int) or x < 1 for x in v) \
+            or sorted(set(v)) != v:
+        raise ParamError(f"{key} must be a list of increasing positive integers (env steps), got {v!r}")
+    return v
+
+
 def _seeds(key: str, v: Any) -> list[int]:
     if not isinstance(v, list) or not v or any(isinstance(s, bool) or not isinstance(s, int) or s < 0 for s in v):
         raise ParamError(f"{key} must be a non-empty list of non-negative integers, got {v!r}")
@@ -152,6 +159,7 @@ SCHEMA: dict[str, Any] = {
     "pretrain": {
         "n_skills": _int(2),
         "steps": _int(1),
+        "milestones": _milestones,
         "episode_steps": _int(1),
         "hidden_sizes": _sizes,
         "disc_hidden_sizes": _sizes,
@@ -294,6 +302,10 @@ def _check_across(out: dict) -> None:
     if pre["steps"] <= pre["learning_starts"]:  # SAC updates once step > learning_starts
         raise ParamError(f"pretrain.steps must be an integer > pretrain.learning_starts={pre['learning_starts']} "
                          f"(DIAYN makes no update before that many steps), got {pre['steps']}")
+    for m in pre["milestones"]:  # those at or past pretrain.steps are not reached: the stage skips them
+        if m % pre["episode_steps"]:
+            raise ParamError(f"pretrain.milestones must be multiples of pretrain.episode_steps={pre['episode_steps']} "
+                             f"(a milestone ends an episode), got {m}")
     tp = out["transfer"]
     cap, method = min((tp["max_steps"][m], m) for m in tp["methods"])
     budget = tp["episodes"] * cap  # env steps, at most (success ends an episode early)

@@ -40,6 +40,25 @@ def plot_skills(traces: Sequence[dict], path: str | Path, dt: float = 0.05) -> P
     return _save(fig, path)
 
 
+def plot_skill_length(rows: Sequence[dict], n_skills: int, path: str | Path, moving: float = 1.0) -> Path:
+    """Each skill's mean forward velocity (and the discriminator's accuracy) against pretraining steps."""
+    steps = np.array([r["steps"] for r in rows], dtype=float)
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for z in range(n_skills):
+        ax.plot(steps, [float(r[f"skill{z}_velocity"]) for r in rows], "o-", label=f"skill {z}")
+    for v in (-moving, moving):
+        ax.axhline(v, color="gray", ls=":", lw=1)
+    ax.set(xlabel="DIAYN env steps", ylabel="mean forward velocity (m/s), 250-step rollout",
+           title="Skills against pretraining length")
+    acc = ax.twinx()
+    acc.plot(steps, [float(r["disc_accuracy"]) for r in rows], "k--", label="discriminator accuracy")
+    acc.set(ylabel="discriminator accuracy", ylim=(0, 1.05))
+    lines, labels = ax.get_legend_handles_labels()
+    l2, lab2 = acc.get_legend_handles_labels()
+    ax.legend(lines + l2, labels + lab2, fontsize=7, ncol=2, loc="best")
+    return _save(fig, path)
+
+
 def plot_pca_spectrum(shares: Sequence[float], path: str | Path, n_components: int | None = None,
                       mean_shares: Sequence[float] | None = None) -> Path:
     """Fig. 1: each principal component's share of the primitive actions' variance.

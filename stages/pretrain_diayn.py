@@ -3,13 +3,14 @@
 Outputs: data/diayn/{policy.pt, discriminator.pt} (git-tracked: the pretrained skills travel with
 the repository); reports/diayn.json (flat metrics: discriminator accuracy, every skill's velocity
 and distance over a deterministic 250-step rollout); reports/plots/diayn.tsv (training log);
-reports/figures/skills.png and skills/skill_<z>.gif.
+reports/diayn_length.tsv (the skills at every milestone). The tables stage draws their figures,
+so that no plotting change retrains the skills.
 """
 
 from pathlib import Path
 
-from ist import diayn, pipeline, report
-from ist.io import write_json, write_tsv
+from ist import diayn, pipeline
+from ist.io import read_json, write_json, write_tsv
 from ist.params import load
 
 OUT = Path("data/diayn")
@@ -18,25 +19,36 @@ OUT = Path("data/diayn")
 def main() -> None:
     params = load()
     pre, seed = params["pretrain"], params["seed"]
+    n, episodes = pre["n_skills"], pre["eval_episodes"]
     ckpt = pipeline.checkpoint_path("pretrain_diayn", pre, seed)
-    agent, result = diayn.train_diayn(pre, seed=seed, device=params["device"], compile=params["compile"],
-                                      checkpoint_path=ckpt)
+    # Train to each milestone in turn (each resumes the last), measuring the skills there; the rows
+    # measured so far outlive an interruption beside the checkpoint.
+    measured = ckpt.with_name(ckpt.stem + "-milestones.json")
+    rows = read_json(measured) if measured.exists() else []
+    trained, seconds = 0.0, 0.0
+    for steps in [m for m in pre["milestones"] if m < pre["steps"]] + [pre["steps"]]:
+        if any(r["steps"] == steps for r in rows):
+            continue
+        agent, result = diayn.train_diayn(pre, seed=seed, device=params["device"], compile=params["compile"],
+                                          checkpoint_path=ckpt, steps=steps)
+        trained, seconds = trained + result.steps_per_s * result.seconds, seconds + result.seconds
+        rows.append(diayn.milestone_row(agent, steps, n, episodes, seed=seed + 1))
+        write_json(measured, rows)
+        print(f"pretrain_diayn: {steps} steps, accuracy {rows[-1]['disc_accuracy']:.3f}, "
+              f"{rows[-1]['moving_skills']} of {n} skills move")
     with pipeline.output_dir(OUT) as out:
         diayn.save_skills(out, agent, pre)
     write_tsv("reports/plots/diayn.tsv", result.episodes)
+    write_tsv("reports/diayn_length.tsv", rows)
 
     make_env = lambda: diayn.make_source_env(diayn.EVAL_STEPS)  # noqa: E731
-    n, episodes = pre["n_skills"], pre["eval_episodes"]
     ev = diayn.evaluate_skills(make_env, agent, agent.disc, n, episodes, seed=seed + 1)
     ev_sampled = diayn.evaluate_skills(make_env, agent, agent.disc, n, episodes, seed=seed + 1, deterministic=False)
-    metrics = {**diayn.skill_metrics(ev, ev_sampled), "train_steps_per_s": result.steps_per_s,
+    metrics = {**diayn.skill_metrics(ev, ev_sampled), "train_steps_per_s": trained / max(seconds, 1e-9),
                "final_return": result.final_return}
     write_json("reports/diayn.json", metrics)
-    report.plot_skills(ev["traces"], "reports/figures/skills.png")
-    with pipeline.output_dir("reports/figures/skills") as gifs:
-        if pre["gifs"]:
-            diayn.render_skill_gifs(agent, pre, gifs)
     ckpt.unlink(missing_ok=True)
+    measured.unlink(missing_ok=True)
     print(f"pretrain_diayn: discriminator accuracy {ev['accuracy']:.3f} (sampled actions: {ev_sampled['accuracy']:.3f}); "
           f"{metrics['moving_skills']} of {n} skills move at >= {diayn.MOVING} m/s")
 

@@ -1,4 +1,4 @@
-"""Stage tables: Table 1 (reports/table.md, table.csv), reports/metrics.json, Fig. 7 and Fig. 8.
+"""Stage tables: Table 1 (reports/table.md, table.csv), reports/metrics.json, Fig. 7 and Fig. 8; the skills' figures.
 
 Reads data/transfer/<method>/ of every method in transfer.methods; draws
 reports/figures/transfer/transfer_<family>.png (returns per episode), one GIF and frame strip of
@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ist import pipeline, report, transfer
+from ist import diayn, pipeline, report, transfer
 from ist.io import read_json, read_tsv, write_json, write_text, write_tsv
 from ist.params import FAMILIES, families, level_name, load, target_levels
 
@@ -40,7 +40,24 @@ def main() -> None:
     from ist.render import env_gallery
 
     env_gallery({fam: params["envs"][fam]["levels"] for fam in FAMILIES}, "reports/figures/envs.png")
+    draw_skills(params["pretrain"])
     print(report.table_markdown(df))
+
+
+def draw_skills(pre: dict) -> None:
+    """The DIAYN skills: torso x and height of each (deterministic), velocity against pretraining steps, GIFs."""
+    agent, n = diayn.load_skills(pipeline.require("data/diayn", "pretrain_diayn"), device="cpu")
+    traces = []
+    for z in range(n):
+        env = diayn.SkillEnv(diayn.make_source_env(diayn.EVAL_STEPS), n, skill=z)
+        r = diayn.rollout(env, lambda o: agent.act(o, deterministic=True), seed=1000 * z)
+        traces.append({"skill": z, "x": r["x"], "z": r["z"]})
+        env.close()
+    report.plot_skills(traces, "reports/figures/skills.png")
+    report.plot_skill_length(read_tsv("reports/diayn_length.tsv"), n, "reports/figures/diayn_length.png")
+    with pipeline.output_dir("reports/figures/skills") as gifs:
+        if pre["gifs"]:
+            diayn.render_skill_gifs(agent, pre, gifs)
 
 
 def draw(params: dict, runs: list[dict], levels: list[tuple], labels: dict, fig: Path, plots: Path) -> None:

@@ -55,6 +55,7 @@ def test_shipped_params_are_valid_and_select_the_hch_levels():
     ("transfer.batch_size", 1_000_000_000, r"transfer\.batch_size must be an integer in \[1, 65536\], got 1000000000$"),
     ("pretrain.buffer_size", 10**9, r"pretrain\.buffer_size must be an integer in \[1, 10000000\], got 1000000000$"),
     # the new keys
+    ("pretrain.milestones", [200000, 100000], r"pretrain\.milestones must be a list of increasing positive integers"),
     ("pretrain.disc_features", "pose", r"pretrain\.disc_features must be one of full, qvel, x_velocity; got 'pose'"),
     ("pretrain.dtype", "float16", r"pretrain\.dtype must be one of float32, bfloat16; got 'float16'"),
     ("distill.input_clip", 0, r"distill\.input_clip must be a number > 0 \(standard deviations; \.inf: no clipping\), got 0$"),
@@ -162,3 +163,13 @@ def test_the_pipeline_tests_tiny_params_are_valid():
     spec.loader.exec_module(mod)
     tiny = validate(mod._tiny_params(ROOT / "params.yaml"))
     assert tiny["transfer"]["max_steps"] == {m: mod.TINY["transfer"]["max_steps"] for m in METHODS}
+
+
+@pytest.mark.parametrize("milestones, bad", [([10_100], 10_100), ([50_000, 120_001], 120_001)])
+def test_milestones_end_episodes(milestones, bad):
+    p = _with("pretrain.milestones", milestones, "pretrain.steps", 100_000, "pretrain.episode_steps", 250)
+    with pytest.raises(ParamError, match=r"pretrain\.milestones must be multiples of pretrain\.episode_steps=250 "
+                                         rf"\(a milestone ends an episode\), got {bad}$"):
+        validate(p)
+    ok = _with("pretrain.milestones", [250, 50_000, 200_000], "pretrain.steps", 100_000)
+    assert validate(ok)["pretrain"]["milestones"] == [250, 50_000, 200_000]  # 200k is past steps: skipped by the stage

@@ -7,6 +7,7 @@ must then show the changed metrics. Bad params must fail at once, naming the key
 
 from __future__ import annotations
 
+import csv
 import json
 import math
 import os
@@ -22,7 +23,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 TINY = {
     "compile": False,  # eager SAC: compiling costs more than these few hundred updates
-    "pretrain": {"n_skills": 3, "steps": 400, "episode_steps": 50, "hidden_sizes": [32, 32],
+    "pretrain": {"n_skills": 3, "steps": 400, "milestones": [200], "episode_steps": 50, "hidden_sizes": [32, 32],
                  "disc_hidden_sizes": [32], "batch_size": 32, "buffer_size": 1000, "learning_starts": 100,
                  "eval_episodes": 1, "checkpoint_every": 200, "gifs": True},
     "collect": {"L": 1, "T": 20, "K": 4},
@@ -88,7 +89,16 @@ def test_repro_fills_table_then_exp_run_changes_metrics(repo: Path):
     # Every stage ran for real: the upstream metrics exist and make sense.
     ica = json.loads((repo / "reports/ica.json").read_text())
     assert 1 <= ica["n_components"] <= TINY["pretrain"]["n_skills"]
-    assert 0.98 <= ica["variance_kept"] <= 1.0 + 1e-9
+    assert 0.98 <= ica["variance_kept_means"] <= 1.0 + 1e-9  # `auto` counts on the per-state means' spectrum
+    assert 0.0 < ica["variance_kept"] <= ica["variance_kept_means"] + 1e-9  # sampling noise flattens the other
+    # DIAYN measured its skills at the milestone and at the end; the skills are git's to track (cache: false)
+    length = [dict(r) for r in csv.DictReader((repo / "reports/diayn_length.tsv").open(), delimiter="\t")]
+    assert [int(r["steps"]) for r in length] == [200, 400] and all(0 <= float(r["disc_accuracy"]) <= 1 for r in length)
+    diayn = json.loads((repo / "reports/diayn.json").read_text())
+    assert 0 <= diayn["moving_skills"] <= TINY["pretrain"]["n_skills"] and diayn["train_steps_per_s"] > 0
+    assert subprocess.run(["git", "check-ignore", "-q", "data/diayn/policy.pt"], cwd=repo).returncode == 1
+    assert subprocess.run(["git", "check-ignore", "-q", "data/skills/skills.pt"], cwd=repo).returncode == 0
+    assert (repo / "reports/figures/diayn_length.png").stat().st_size > 10_000
     assert (repo / "reports/figures/envs.png").stat().st_size > 10_000
     assert len(list((repo / "reports/figures/skills").glob("skill_*.gif"))) == TINY["pretrain"]["n_skills"]
     assert (repo / "reports/figures/transfer/ist_hch_d2.2_h0.3.gif").exists()
