@@ -35,11 +35,15 @@ def fp32_baddbmm(b: torch.Tensor, x: torch.Tensor, w: torch.Tensor) -> torch.Ten
     """``b + x @ w`` (batched) in fp32 outside autocast: an output layer keeps fp32 resolution under bf16.
 
     Its inputs may be bf16 (the hidden layers under autocast); the product, sum and result are
-    fp32. The output layers are 256 -> 1 or 256 -> 2 act_dim, so this costs nothing. Without
-    autocast and with fp32 inputs it is exactly ``torch.baddbmm(b, x, w)``.
+    fp32. The output layers are 256 -> 1 or 256 -> 2 act_dim. With fp32 inputs it is exactly
+    ``torch.baddbmm(b, x, w)``. A single output from bf16 inputs (the critics under autocast) is
+    a multiply and a sum instead, which ``torch.compile`` fuses with the cast: an fp32 product
+    would first write x out in fp32, about 6 % of a compiled bf16 population update (M = 3).
     """
     with torch.autocast(x.device.type, enabled=False):
-        return torch.baddbmm(b.float(), x.float(), w.float())
+        if x.dtype == torch.float32 or w.shape[-1] != 1:
+            return torch.baddbmm(b.float(), x.float(), w.float())
+        return (x.float() * w.float().transpose(-1, -2)).sum(-1, keepdim=True) + b.float()
 
 
 def squash_log_std(raw: torch.Tensor) -> torch.Tensor:
