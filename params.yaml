@@ -9,15 +9,15 @@ compile: true      # torch.compile the SAC update (faster; the same numbers as e
 
 pretrain:          # DIAYN on the source env hc (paper Sec. 3, Eq. 1-2)
   n_skills: 6            # |Z|, primitive skills (paper: 6)
-  steps: 100000          # env steps of DIAYN training (DIAYN paper: millions; 100k separates 6 skills)
-  milestones: [50000]    # steps at which the skills are also measured (reports/diayn_length.tsv), each < steps
+  steps: 400000          # env steps of DIAYN training (README: skills against pretraining length)
+  milestones: [50000, 100000, 200000, 300000]  # the skills are also measured here (reports/diayn_length.tsv)
   episode_steps: 250     # steps per DIAYN episode; a skill is drawn per episode
   hidden_sizes: [256, 256]       # policy and Q networks
   disc_hidden_sizes: [256, 256]  # discriminator q(z|s')
   policy_lr: 0.0003
   q_lr: 0.0003
   disc_lr: 0.0003
-  disc_features: full    # full | qvel | x_velocity: what the discriminator q(z|f(s')) sees of the observation
+  disc_features: x_velocity  # full | qvel | x_velocity: what the discriminator q(z|f(s')) sees of the observation
                          # (full = the paper's DIAYN; qvel = the 9 velocities; x_velocity = torso forward velocity)
   batch_size: 256
   buffer_size: 100000

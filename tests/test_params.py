@@ -127,7 +127,7 @@ def test_max_steps_is_always_a_mapping_of_every_method():
 
 def test_new_keys_and_their_defaults():
     params = validate(PARAMS)
-    assert params["pretrain"]["disc_features"] == "full"  # the paper's DIAYN
+    assert params["pretrain"]["disc_features"] == "x_velocity"  # a deviation from the paper's "full": README, "Skills that move"
     assert params["pretrain"]["dtype"] == "float32"
     assert params["distill"]["input_clip"] == 5.0
     assert validate(_with("distill.input_clip", float("inf")))["distill"]["input_clip"] == float("inf")  # .inf: off
