@@ -1,7 +1,7 @@
-"""Does bf16 change a short HCH transfer? The same population trained with float32 and bfloat16 products.
+"""Does bf16 change a short transfer? The same population trained with float32 and bfloat16 products.
 
 One method (default ``pst``: the DIAYN skills of ``data/diayn`` composed as in Eq. 10) on the
-three HCH levels of params.yaml x ``--seeds``, ``--episodes`` training episodes a run, once per
+three levels of one family (``--family``, default HCH) of params.yaml x ``--seeds``, ``--episodes`` training episodes a run, once per
 precision. Reports, per precision, the paper's success rate and the mean training return of
 every run, their means over runs, and whether the two precisions differ by more than seed noise
 (|difference of the means| > 2 standard errors of that difference, over the runs).
@@ -10,6 +10,7 @@ checkout where ``dvc repro`` has run.
 
     python benchmarks/transfer_dtype.py --json
     python benchmarks/transfer_dtype.py --method sac --episodes 10 --seeds 0 1
+    python benchmarks/transfer_dtype.py --family hca --episodes 60    # successes and |Q| ~ 1,000+
 """
 
 from __future__ import annotations
@@ -29,6 +30,8 @@ from ist.params import level_name, load
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--method", default="pst", choices=transfer.METHODS)
+    p.add_argument("--family", default="hch", choices=["hch", "hca", "hcu"],
+                   help="target family (its Table 1 levels); hca/hcu have +1,500 success bonuses, so large Q values")
     p.add_argument("--episodes", type=int, default=20, help="training episodes a run")
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
     p.add_argument("--dtypes", nargs="+", default=["float32", "bfloat16"], choices=["float32", "bfloat16"])
@@ -38,9 +41,9 @@ def main() -> None:
     torch.set_num_threads(args.threads)
 
     params = load()
-    levels = [("hch", g) for g in params["envs"]["hch"]["levels"]]
+    levels = [(args.family, g) for g in params["envs"][args.family]["levels"]]
     plan = [(f, g, s) for f, g in levels for s in args.seeds]
-    out = {"method": args.method, "episodes": args.episodes, "seeds": args.seeds, "members": len(plan), "by_dtype": {}}
+    out = {"method": args.method, "family": args.family, "episodes": args.episodes, "seeds": args.seeds, "members": len(plan), "by_dtype": {}}
     for dtype in args.dtypes:
         tp = {**params["transfer"], "episodes": args.episodes, "eval_episodes": 0, "dtype": dtype}
         t = time.perf_counter()

@@ -81,6 +81,7 @@ def test_repro_fills_table_then_exp_run_changes_metrics(repo: Path):
     table = (repo / "reports/table.md").read_text()
     for label in ("IST", "PST", "PSS", "SAC"):
         assert f"| {label} |" in table
+    assert "episode cap in steps: IST 25, PST 25, PSS 25, SAC 25" in table  # the caps are in the caption
     metrics = json.loads((repo / "reports/metrics.json").read_text())
     for m in ("ist", "pst", "pss", "sac"):
         for level in ("hch_d2.2_h0.3", "hch_d3.2_h0.3", "hch_d3.2_h0.35"):
