@@ -26,7 +26,7 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-from ist.envs import SOURCE_OBS_DIM
+from ist.source import SOURCE_OBS_DIM, make_source
 from ist.rollout import rollout as run_episode
 from ist.sac import SAC, Adam, SACConfig, train
 
@@ -291,9 +291,7 @@ def sac_config(pre: dict, device: str, compile: bool = True) -> SACConfig:
 
 
 def make_source_env(episode_steps: int) -> gym.Env:
-    from ist.envs import make
-
-    return make("hc", max_steps=episode_steps)
+    return make_source(episode_steps)
 
 
 def train_diayn(pre: dict, *, seed: int, device: str = "auto", compile: bool = True, checkpoint_path=None,
@@ -363,12 +361,11 @@ def load_discriminator(path, device: str = "cpu") -> Discriminator:
 def render_skill_gifs(agent: SAC, pre: dict, out_dir, steps: int = 150, every: int = 2) -> list:
     """One offscreen-rendered GIF per skill (deterministic actions), into ``out_dir/skill_<z>.gif``."""
     steps = min(steps, pre["episode_steps"])
-    from ist.envs import make
     from ist.render import render_frames, save_gif
 
     paths = []
     for z in range(pre["n_skills"]):
-        env = SkillEnv(make("hc", max_steps=steps, render_mode="rgb_array", width=320, height=240), pre["n_skills"], skill=z)
+        env = SkillEnv(make_source(steps, render_mode="rgb_array", width=320, height=240), pre["n_skills"], skill=z)
         frames = render_frames(env, policy=lambda o: agent.act(o, deterministic=True), steps=steps, every=every)
         paths.append(save_gif(frames, out_dir / f"skill_{z}.gif", fps=int(20 / every)))
     return paths

@@ -6,10 +6,10 @@ Short names: ``hc`` (source), ``hch`` (hurdle), ``hca`` (ascending ramp), ``hcu`
     env = envs.make("hch", d=2.2, h=0.3)                   # or gymnasium.make("ist/HalfCheetahHurdle-v0", d=2.2, h=0.3)
     envs.validate_geometry("hcu", h=0.7)                   # ValueError: hcu: h must be in (0, 0.6] m, got 0.7
 
-Models. Every model is generated in code from the stock ``half_cheetah.xml`` that Gymnasium
-ships: its deprecated ``settotalmass="14"`` is replaced by the equivalent geom density (so the
-compiled cheetah has the same masses and inertias as HalfCheetah-v5's), and the obstacles are
-added as world boxes with ``contype="1" conaffinity="1"`` (the stock default class has
+Models. Every model is generated in code on the cheetah of :mod:`ist.source` (the stock
+``half_cheetah.xml`` that Gymnasium ships, its deprecated ``settotalmass="14"`` replaced by the
+equivalent geom density; the source env and its model live there so that the DIAYN stage does
+not depend on the target envs), and the obstacles are added as world boxes with ``contype="1" conaffinity="1"`` (the stock default class has
 ``conaffinity="0"``, which would make them ghosts the cheetah runs through). Obstacles span
 the track, |y| <= 1 m (the cheetah is planar at y = 0). The generated XML is cached in
 ``$IST_CACHE_DIR`` (default ``<tmp>/ist-mjcf-<uid>``) under its content hash, written
@@ -22,9 +22,14 @@ Geometry (x is along the track, the torso starts at x = 0, z = 0.7 m):
   (x_c = 1.0 for d = 2.2, x_c = 1.5 for d = 3.2). Success: torso x > d, not flipped.
   d in [2.2, 20] m (below 2.2 the hurdle would touch the cheetah's start pose; d always lies
   past the far face x_c + 0.1 = 0.5 d), h in (0, 1.0] m.
-- ``hca`` (u, degrees): flat floor, a ramp of slope u from its foot at x = 5 m up to a
-  platform 1 m high (top edge at x = 5 + 1/tan u), 20 m long. Success: torso at least 1 m
-  above its start height, not flipped. The start height is the model's initial torso height
+- ``hca`` (u, degrees): flat floor, a ramp of slope u from its foot at x = 5 m rising to
+  2 m (top edge at x = 5 + 2/tan u), then a platform 2 m high and 20 m long. Success: torso
+  at least 1 m above its start height, not flipped. The terrain keeps rising well past the
+  success height, as the authors' 14 m tilted slab does (it rises to about 3.3 m): a standing
+  cheetah's torso sits 0.13 m below its start height, so success means climbing until the
+  ground beneath is about 1.13 m high (``ramp_success_x``: 1.13 / tan u past the ramp's foot,
+  8.1 m at 8 degrees, 4.6 m at 13.76, 3.2 m at 19.5), not bouncing on a platform exactly
+  as high as the success line. The start height is the model's initial torso height
   (0.7 m, before reset noise), so success is ``rootz = qpos[1] >= 1.0``; measuring from the
   noisy reset pose would move the bar by up to +-0.1 m from episode to episode.
   u in (0, 45) degrees.
@@ -55,25 +60,19 @@ Observation of the target envs (float64, 21 floats): the 17 of HalfCheetah-v5
   obstacle, the first whose far edge is still ahead of the torso (the last one once all are
   passed); negative once the torso is over or past that edge. HCA's obstacle is the ramp and
   platform together (near edge: the ramp foot at x = 5);
-- ``obstacle_height``: that obstacle's top height (m): h for HCH, 1 for HCA, (i+1) h for HCU;
+- ``obstacle_height``: that obstacle's top height (m): h for HCH, 2 for HCA, (i+1) h for HCU;
 - ``height_above_ground``: torso z minus the terrain height directly below the torso (m).
 """
 
 from __future__ import annotations
 
-import functools
-import hashlib
 import math
 import numbers
-import os
-import tempfile
 import xml.etree.ElementTree as ET
-from pathlib import Path
 from typing import Any
 
-from ist.gl import setup_gl  # not ist.render: render imports envs, never the other way
-
-setup_gl()  # before mujoco is first imported
+from ist import source  # first: it sets up MUJOCO_GL before mujoco is imported
+from ist.source import HC_MAX_STEPS, SOURCE_OBS_DIM
 
 import gymnasium  # noqa: E402
 import mujoco  # noqa: E402
@@ -84,14 +83,16 @@ from gymnasium.spaces import Box  # noqa: E402
 
 __all__ = [
     "SOURCE_OBS_DIM", "TASK_FEATURES", "TASK_OBS_DIM", "TARGET_OBS_DIM", "ENV_NAMES", "ENV_IDS",
-    "DEFAULT_GEOMETRY", "DEFAULT_MAX_STEPS", "validate_geometry", "make", "model_xml", "hurdle_x", "ramp_top_x",
+    "DEFAULT_GEOMETRY", "DEFAULT_MAX_STEPS", "SKILL_OBS", "validate_geometry", "make", "model_xml", "hurdle_x",
+    "ramp_top_x", "ramp_success_x", "skill_observation",
     "HalfCheetahHurdleEnv", "HalfCheetahAscendingEnv", "HalfCheetahUpstairsEnv",
 ]
 
-SOURCE_OBS_DIM = 17
 TASK_FEATURES = ("x", "dx_obstacle", "obstacle_height", "height_above_ground")
 TASK_OBS_DIM = len(TASK_FEATURES)
 TARGET_OBS_DIM = SOURCE_OBS_DIM + TASK_OBS_DIM
+TORSO_START_Z = 0.7  # the torso's initial height in the cheetah model (qpos[1] = z - 0.7)
+SKILL_OBS = ("terrain", "world")  # what the skills see of the torso height: see skill_observation
 ENV_NAMES = ("hc", "hch", "hca", "hcu")
 ENV_IDS = {
     "hc": "HalfCheetah-v5",
@@ -113,13 +114,15 @@ _BOUNDS: dict[str, dict[str, tuple[float, float, bool, bool, str]]] = {
 }
 _MAKE_KEYWORDS = ("max_steps", "render_mode", "width", "height")
 DEFAULT_MAX_STEPS = 500  # the target envs' registered episode cap (the authors' code; PSS used 1000)
-HC_MAX_STEPS = 1000  # HalfCheetah-v5's registered cap
 
 PITCH_RANGE = (-2.85, 3.0)
 SUCCESS_BONUS = {"hch": 500.0, "hca": 1500.0, "hcu": 1500.0}
 HURDLE_THICKNESS = 0.2
 RAMP_FOOT_X = 5.0
-PLATFORM_HEIGHT = 1.0
+RAMP_TOP_HEIGHT = 2.0  # the ramp rises this high, then a platform: well above the success line at every slope
+HCA_SUCCESS_RISE = 1.0  # success: torso this far above its start height (the authors' qpos[1] > 1)
+STANDING_DROP = 0.132  # a HalfCheetah standing on flat ground settles with its torso this far below its start
+RAMP_SUCCESS_GROUND = HCA_SUCCESS_RISE + STANDING_DROP  # ground height where a standing torso reaches success
 PLATFORM_LENGTH = 20.0
 STEP_DEPTH = 2.0
 STEPS_START_X = 1.0
@@ -175,8 +178,13 @@ def hurdle_x(d: float) -> float:
 
 
 def ramp_top_x(u: float) -> float:
-    """x where HCA's ramp of slope ``u`` degrees meets the 1 m platform."""
-    return RAMP_FOOT_X + PLATFORM_HEIGHT / math.tan(math.radians(u))
+    """x where HCA's ramp of slope ``u`` degrees meets the platform at ``RAMP_TOP_HEIGHT`` (2 m)."""
+    return RAMP_FOOT_X + RAMP_TOP_HEIGHT / math.tan(math.radians(u))
+
+
+def ramp_success_x(u: float) -> float:
+    """x on HCA's ramp where a standing cheetah's torso is 1 m above its start (ground 1.13 m high)."""
+    return RAMP_FOOT_X + RAMP_SUCCESS_GROUND / math.tan(math.radians(u))
 
 
 def _obstacles(name: str, g: dict[str, float]) -> list[tuple[float, float, float]]:
@@ -185,7 +193,7 @@ def _obstacles(name: str, g: dict[str, float]) -> list[tuple[float, float, float
         xc = hurdle_x(g["d"])
         return [(xc - HURDLE_THICKNESS / 2, xc + HURDLE_THICKNESS / 2, g["h"])]
     if name == "hca":
-        return [(RAMP_FOOT_X, ramp_top_x(g["u"]) + PLATFORM_LENGTH, PLATFORM_HEIGHT)]
+        return [(RAMP_FOOT_X, ramp_top_x(g["u"]) + PLATFORM_LENGTH, RAMP_TOP_HEIGHT)]
     if name == "hcu":
         return [(STEPS_START_X + STEP_DEPTH * i, STEPS_START_X + STEP_DEPTH * (i + 1), (i + 1) * g["h"])
                 for i in range(3)]
@@ -193,23 +201,8 @@ def _obstacles(name: str, g: dict[str, float]) -> list[tuple[float, float, float
 
 
 # --------------------------------------------------------------------------- MJCF
-def _stock_xml_path() -> Path:
-    return Path(gymnasium.__file__).parent / "envs" / "mujoco" / "assets" / "half_cheetah.xml"
-
-
 def _f(*xs: float) -> str:
     return " ".join(repr(float(x)) for x in xs)
-
-
-@functools.lru_cache(maxsize=1)
-def _cheetah_density() -> float:
-    """Geom density that gives the stock total mass (14 kg) without ``settotalmass``."""
-    root = ET.parse(_stock_xml_path()).getroot()
-    compiler = root.find("compiler")
-    total = float(compiler.attrib.pop("settotalmass"))
-    model = mujoco.MjModel.from_xml_string(ET.tostring(root, encoding="unicode"))
-    default_density = 1000.0  # MuJoCo's default geom density
-    return default_density * total / float(model.body_mass.sum())
 
 
 def _box(parent: ET.Element, name: str, pos: tuple[float, float, float], size: tuple[float, float, float],
@@ -221,20 +214,21 @@ def _box(parent: ET.Element, name: str, pos: tuple[float, float, float], size: t
     ET.SubElement(parent, "geom", attrs)
 
 
-def _finish_site(parent: ET.Element, x: float) -> None:
-    """A translucent, visual-only marker of the finish line (sites never collide nor hit rays)."""
-    ET.SubElement(parent, "site", {"name": "finish", "type": "box", "pos": _f(x, 0, 0.75),
+def _finish_site(parent: ET.Element, x: float, z: float = 0.0) -> None:
+    """A translucent, visual-only marker of the finish line standing on height ``z`` (sites never collide)."""
+    ET.SubElement(parent, "site", {"name": "finish", "type": "box", "pos": _f(x, 0, z + 0.75),
                                    "size": _f(0.01, TRACK_HALF_WIDTH, 0.75), "rgba": _FINISH_RGBA})
 
 
 def model_xml(name: str, **geometry: Any) -> str:
-    """The MJCF text of env ``name`` at ``geometry`` (``hc``: the plain cheetah)."""
+    """The MJCF text of env ``name`` at ``geometry`` (``hc``: the plain cheetah of :mod:`ist.source`)."""
     g = validate_geometry(name, **geometry)
-    root = ET.parse(_stock_xml_path()).getroot()
-    root.set("model", f"cheetah-{name}")
-    root.find("compiler").attrib.pop("settotalmass", None)
-    root.find("default").find("geom").set("density", repr(_cheetah_density()))  # replaces settotalmass
-    world = root.find("worldbody")
+    if name == "hc":
+        return source.cheetah_xml("hc")
+    return source.cheetah_xml(name, lambda world: _add_obstacles(world, name, g))
+
+
+def _add_obstacles(world: ET.Element, name: str, g: dict[str, float]) -> None:
     w = TRACK_HALF_WIDTH
     if name == "hch":
         (x0, x1, h), = _obstacles(name, g)
@@ -242,7 +236,7 @@ def model_xml(name: str, **geometry: Any) -> str:
         _finish_site(world, g["d"])
     elif name == "hca":
         u = math.radians(g["u"])
-        length = PLATFORM_HEIGHT / math.sin(u)  # along the slope, foot to top edge
+        length = RAMP_TOP_HEIGHT / math.sin(u)  # along the slope, foot to top edge
         extra, half_t = 0.5, 0.25  # ramp continues 0.5 m below the floor; 0.5 m thick
         tx, tz, nx, nz = math.cos(u), math.sin(u), -math.sin(u), math.cos(u)
         s_mid = 0.5 * (length - extra)
@@ -250,42 +244,38 @@ def model_xml(name: str, **geometry: Any) -> str:
         quat = (math.cos(-u / 2), 0.0, math.sin(-u / 2), 0.0)  # rotate -u about y: box x -> (cos u, sin u)
         _box(world, "ramp", centre, (0.5 * (length + extra), w, half_t), quat)
         x_top = ramp_top_x(g["u"])
-        _box(world, "platform", (x_top + PLATFORM_LENGTH / 2, 0.0, PLATFORM_HEIGHT / 2),
-             (PLATFORM_LENGTH / 2, w, PLATFORM_HEIGHT / 2))
+        _box(world, "platform", (x_top + PLATFORM_LENGTH / 2, 0.0, RAMP_TOP_HEIGHT / 2),
+             (PLATFORM_LENGTH / 2, w, RAMP_TOP_HEIGHT / 2))
+        _finish_site(world, ramp_success_x(g["u"]), RAMP_SUCCESS_GROUND)  # where a standing torso succeeds
     elif name == "hcu":
         for i, (x0, x1, top) in enumerate(_obstacles(name, g)):
             _box(world, f"step{i}", (0.5 * (x0 + x1), 0.0, top / 2), (0.5 * (x1 - x0), w, top / 2))
         _finish_site(world, HCU_SUCCESS_X)
-    # obstacles right after the floor, before the cheetah's body
-    torso = world.find("body")
-    world.remove(torso)
-    world.append(torso)
-    ET.indent(root)
-    return ET.tostring(root, encoding="unicode")
-
-
-def _cache_dir() -> Path:
-    env_dir = os.environ.get("IST_CACHE_DIR")
-    uid = os.getuid() if hasattr(os, "getuid") else 0
-    return Path(env_dir) if env_dir else Path(tempfile.gettempdir()) / f"ist-mjcf-{uid}"
 
 
 def model_path(name: str, **geometry: Any) -> str:
     """Path of the cached MJCF file of env ``name`` at ``geometry`` (written atomically once)."""
-    xml = model_xml(name, **geometry)
-    digest = hashlib.sha256(xml.encode()).hexdigest()[:16]
-    path = _cache_dir() / f"{name}-{digest}.xml"
-    if not path.exists():
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-        try:
-            with os.fdopen(fd, "w") as f:
-                f.write(xml)
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
-    return str(path)
+    return source.cached_model_path(name, model_xml(name, **geometry))
+
+
+# --------------------------------------------------------------------------- skills' view
+def skill_observation(obs: np.ndarray, mode: str = "terrain") -> np.ndarray:
+    """The source observation (17 floats) a skill sees on a target env's observation ``obs``.
+
+    ``world``: the first 17 floats as they are (the authors'): ``obs[0] = qpos[1]``, the torso's
+    height above its start in world terms, which climbs by up to 1 m on HCA's ramp and HCU's
+    stairs, far outside any state of the flat ground the skills learned on. ``terrain``: the
+    same, with ``obs[0]`` the torso's height above the ground beneath it, minus the start height
+    (``height_above_ground - 0.7``), which on flat ground is exactly ``qpos[1]``: the skills see the
+    ground they stand on the way they knew it. Works on one observation or a batch (last axis).
+    """
+    if mode not in SKILL_OBS:
+        raise ValueError(f"transfer.skill_obs must be one of {', '.join(SKILL_OBS)}, got {mode!r}")
+    obs = np.asarray(obs)
+    out = np.array(obs[..., :SOURCE_OBS_DIM], dtype=np.float64)
+    if mode == "terrain":
+        out[..., 0] = obs[..., SOURCE_OBS_DIM + TASK_FEATURES.index("height_above_ground")] - TORSO_START_Z
+    return out
 
 
 # --------------------------------------------------------------------------- envs
@@ -315,6 +305,7 @@ class _TargetEnv(HalfCheetahEnv):
         self.observation_structure = {**self.observation_structure, "task": TASK_OBS_DIM}
         torso = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, "torso")
         self._torso_z0 = float(self.model.body_pos[torso][2])
+        assert self._torso_z0 == TORSO_START_Z, "the stock cheetah starts with its torso 0.7 m high"
 
     # terrain ----------------------------------------------------------------
     def ground_height(self, x: float) -> float:
@@ -389,7 +380,7 @@ class HalfCheetahHurdleEnv(_TargetEnv):
 
 
 class HalfCheetahAscendingEnv(_TargetEnv):
-    """HCA: a ramp of slope ``u`` degrees up to a 1 m platform; success when the torso is 1 m higher."""
+    """HCA: a ramp of slope ``u`` degrees rising to 2 m; success when the torso is 1 m above its start."""
 
     family = "hca"
 
@@ -403,16 +394,17 @@ class HalfCheetahAscendingEnv(_TargetEnv):
             return 0.0
         if x < self._x_top:
             return (x - RAMP_FOOT_X) * self._tan_u
-        return PLATFORM_HEIGHT if x <= self._x_top + PLATFORM_LENGTH else 0.0
+        return RAMP_TOP_HEIGHT if x <= self._x_top + PLATFORM_LENGTH else 0.0
 
     def _reached(self) -> bool:
-        return float(self.data.qpos[1]) >= PLATFORM_HEIGHT  # torso 1 m above its initial height
+        return float(self.data.qpos[1]) >= HCA_SUCCESS_RISE  # torso 1 m above its initial height
 
     def _shaping(self) -> float:
         return float(self.data.qpos[1])
 
     def scene_extent(self) -> tuple[float, float, float]:
-        return -1.2, self._x_top + 1.0, PLATFORM_HEIGHT
+        # the foot of the ramp and the climb up to just past the success line
+        return -1.2, ramp_success_x(self.geometry["u"]) + 1.5, RAMP_SUCCESS_GROUND + 0.3
 
 
 class HalfCheetahUpstairsEnv(_TargetEnv):
@@ -467,7 +459,6 @@ def make(name: str, **kwargs: Any) -> gymnasium.Env:
         raise ValueError(f"{name}: max_steps must be a positive integer, got {max_steps!r}")
     # max_steps is the registered TimeLimit's max_episode_steps: the one limit, which env.spec reports
     if name == "hc":
-        return gymnasium.make(ENV_IDS["hc"], xml_file=model_path("hc"), camera_name="track",
-                              max_episode_steps=HC_MAX_STEPS if max_steps is None else int(max_steps), **extra)
+        return source.make_source(max_steps, **extra)
     return gymnasium.make(ENV_IDS[name], max_episode_steps=DEFAULT_MAX_STEPS if max_steps is None else int(max_steps),
                           **geometry, **extra)

@@ -232,7 +232,7 @@ def test_observation_starts_with_halfcheetah_v5_obs(name):
     np.testing.assert_array_equal(o[:17], np.concatenate([qpos[1:], base.data.qvel]))
     x, dx_obstacle, height, above = o[17:]
     near = {"hch": envs.hurdle_x(2.2) - 0.1, "hca": 5.0, "hcu": 1.0}[name]
-    top = {"hch": 0.3, "hca": 1.0, "hcu": 0.25}[name]
+    top = {"hch": 0.3, "hca": 2.0, "hcu": 0.25}[name]
     assert x == qpos[0]
     assert dx_obstacle == pytest.approx(near - qpos[0])
     assert height == pytest.approx(top)
@@ -277,18 +277,66 @@ def test_hurdle_geometry_measured_by_rays(g):
 def test_ramp_geometry_measured_by_rays(g):
     env, base = _base("hca", **g)
     _move_cheetah_away(base)
-    run = 1.0 / math.tan(math.radians(g["u"]))
+    run = 2.0 / math.tan(math.radians(g["u"]))  # the ramp rises 2 m
     x1, x2 = 5.0 + 0.2 * run, 5.0 + 0.8 * run
     (z1, g1), (z2, g2) = _ray_top(base, x1), _ray_top(base, x2)
     assert g1 == g2 == "ramp"
     assert math.degrees(math.atan2(z2 - z1, x2 - x1)) == pytest.approx(g["u"], abs=1e-6)
-    assert z1 == pytest.approx(0.2, abs=1e-9)  # foot at x = 5, 1 m rise over the run
+    assert z1 == pytest.approx(0.4, abs=1e-9)  # foot at x = 5, 2 m rise over the run
     z, geom = _ray_top(base, 4.95)
     assert geom == "floor" and z == pytest.approx(0.0, abs=1e-9)
     for x in (5.0 + run + 0.01, 5.0 + run + 10.0):
         z, geom = _ray_top(base, x)
-        assert geom == "platform" and z == pytest.approx(1.0, abs=1e-9)
+        assert geom == "platform" and z == pytest.approx(2.0, abs=1e-9)
+    # the terrain the rays see is the one the observation's height_above_ground measures from
+    for x in (4.0, x1, x2, 5.0 + run + 5.0):
+        assert base.ground_height(x) == pytest.approx(_ray_top(base, x)[0], abs=1e-9)
     env.close()
+
+
+@pytest.mark.parametrize("g", TABLE1["hca"])
+def test_ramp_rises_well_past_the_success_height(g):
+    """The terrain reaches 1.5 m at every Table 1 slope and never falls before the platform's end."""
+    env, base = _base("hca", **g)
+    _move_cheetah_away(base)
+    xs = np.linspace(5.0, envs.ramp_top_x(g["u"]) + 19.0, 60)
+    heights = [_ray_top(base, x)[0] for x in xs]
+    assert max(heights) >= 1.5 and np.all(np.diff(heights) >= -1e-9)
+    # a standing torso reaches the success line (1 m above its start) where the ground is 1.13 m high
+    assert base.ground_height(envs.ramp_success_x(g["u"])) == pytest.approx(1.132, abs=1e-9)
+    env.close()
+
+
+def _settle_standing(base, x, steps=100):
+    """Drop the cheetah onto the terrain at x (torso 0.6 m above the ground) and let it settle unactuated."""
+    qpos = np.zeros(base.model.nq)
+    qpos[0], qpos[1] = x, base.ground_height(x) + 0.6 - 0.7
+    base.set_state(qpos, np.zeros(base.model.nv))
+    infos = [base.step(np.zeros(6))[4] for _ in range(steps)]
+    return infos
+
+
+def test_hca_success_is_climbing_1m_not_a_bounce():
+    """A cheetah standing still on the ramp succeeds once the ground beneath it is about 1.13 m high.
+
+    On the old HCA (a platform exactly 1 m high) a cheetah standing on top never succeeded: its
+    torso settles 0.13 m below its start height (qpos[1] = -0.132 on flat ground). At 8 degrees an
+    unactuated cheetah stays put (it slides 0.4 m back while settling; on steeper slopes it slides
+    down or tips over, so they are not used here).
+    """
+    u = 8.0
+    env, base = _base("hca", u=u)
+    tan_u = math.tan(math.radians(u))
+    low = _settle_standing(base, 5.0 + 0.9 / tan_u)  # ground 0.9 m high: not yet
+    assert not any(i["success"] for i in low)
+    assert 0.9 - 0.3 < base.data.qpos[1] < 0.9
+    high = _settle_standing(base, 5.0 + 1.4 / tan_u)  # ground 1.4 m high: standing there is success
+    assert high[-1]["success"] is True and base.data.qpos[1] >= 1.0
+    env.close()
+    flat_env, flat = _base("hch", d=20.0, h=0.3)
+    _settle_standing(flat, -1.0)
+    assert flat.data.qpos[1] == pytest.approx(-envs.STANDING_DROP, abs=0.02)  # the settled drop the rule assumes
+    flat_env.close()
 
 
 @pytest.mark.parametrize("g", TABLE1["hcu"])
@@ -320,7 +368,7 @@ def _contacts_with(base, geom_name):
     ("hch", {"d": 2.2, "h": 0.3}, "hurdle", 1.0, 0.15),
     ("hch", {"d": 3.2, "h": 0.35}, "hurdle", 1.5, 0.2),
     ("hca", {"u": 13.76}, "ramp", 5.0 + 0.5 / math.tan(math.radians(13.76)), 0.47),
-    ("hca", {"u": 8.0}, "platform", 20.0, 0.95),
+    ("hca", {"u": 8.0}, "platform", 22.0, 1.95),
     ("hcu", {"h": 0.3}, "step0", 2.0, 0.28),
     ("hcu", {"h": 0.3}, "step1", 4.0, 0.58),
     ("hcu", {"h": 0.3}, "step2", 6.0, 0.88),
@@ -351,7 +399,7 @@ def test_cheetah_running_into_the_hurdle_is_stopped():
 # --------------------------------------------------------------------------- task logic
 _PAST_FINISH = {  # (x, rootz) of a torso that has completed the task
     "hch": (2.7, 0.0),
-    "hca": (envs.ramp_top_x(8.0) + 3.0, 1.1),
+    "hca": (envs.ramp_success_x(8.0) + 0.5, 1.1),  # torso 0.6 m above the ramp, 1.1 m above its start
     "hcu": (6.5, 3 * 0.25 + 0.1),
 }
 
@@ -394,7 +442,7 @@ def test_flip_rule_bounds(pitch, flipped):
 def test_hca_success_needs_the_height_not_the_distance():
     env, base = _base("hca", u=19.5)
     qpos = np.zeros(base.model.nq)
-    qpos[0], qpos[1] = 30.0, 0.0  # far along, but on the floor past the platform's end
+    qpos[0], qpos[1] = envs.ramp_top_x(19.5) + 25.0, 0.0  # far along, but on the floor past the platform's end
     base.set_state(qpos, np.zeros(base.model.nv))
     assert env.step(np.zeros(6))[4]["success"] is False
     env.close()
