@@ -1,0 +1,70 @@
+"""Stage study_tables: the study's Table 1 with intervals, beside the paper; Fig. 7, success over training, Fig. 8.
+
+Reads the study runs root (default study/runs; layout in ist/study.py) and writes
+  reports/study/table.csv      one row per method x level x temperature (DESIGN.md's contract)
+  reports/study/table.md       Table 1's layout: alpha auto beside the paper, then the alpha 0.5 arm, coverage
+  reports/study/metrics.json   flat: <alpha>.<method>.<level>.{success_rate,ci_low,ci_high,mean_return,seeds,episodes}
+  reports/study/figures/       return_<alpha>_<family>.png (Fig. 7), success_<alpha>_<family>.png,
+                               ist_<level>.{png,gif} (Fig. 8, where the policy, skills and key states exist)
+Units not in the root yet are skipped, and table.md says which.
+
+    python stages/study_tables.py [--root study/runs] [--out reports/study] [--params params.yaml] [--no-frames]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from ist import pipeline, study
+from ist.io import write_json, write_text
+from ist.params import FAMILIES, METHODS, load
+
+
+def main(root: str | Path = "study/runs", out: str | Path = "reports/study", params_path: str | Path = "params.yaml",
+         frames: bool = True, n_boot: int = study.N_BOOT, skills_dir: str | Path = "data/skills",
+         collect_npz: str | Path = "data/collect/data.npz") -> None:
+    params = load(params_path)
+    out = Path(out)
+    levels = study.study_levels(params)
+    expected = study.units(params)
+    runs = study.load_runs(root)
+    table = study.study_table(runs, n_boot=n_boot)
+    caps = {m: study.episode_cap(params["transfer"], m) for m in METHODS}
+
+    write_text(out / "table.csv", table.to_csv(index=False, float_format="%.6g"))
+    write_text(out / "table.md", study.study_markdown(table, levels, expected, runs, caps=caps))
+    write_json(out / "metrics.json", study.flat_metrics(table))
+
+    alphas = ["auto", study.format_alpha(study.ARM_ALPHA)]
+    with pipeline.output_dir(out / "figures") as fig:
+        for alpha in alphas:
+            fams = FAMILIES if alpha == "auto" else study.ARM_FAMILIES
+            for fam in fams:
+                fam_levels = [lv for lv in levels if lv.family == fam]
+                ret_png, succ_png = study.figure_files(alpha, fam)
+                study.plot_returns(runs, fam_levels, fig / ret_png, alpha=alpha)
+                study.plot_success(runs, fam_levels, fig / succ_png, alpha=alpha)
+        notes = (study.render_ist_frames(runs, params, fig, skills_dir=skills_dir, collect_npz=collect_npz)
+                 if frames else ["Fig. 8 frames: not drawn (--no-frames)"])
+    present = len({(r.alpha, r.method, r.level, r.seed) for r in runs})
+    print(f"study: {present} runs in {root}, {len(table)} table rows")
+    for n in notes:
+        print(f"  Fig. 8 {n}")
+    print(study.table_markdown(table, levels))
+
+
+def cli(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--root", default="study/runs", help="the study runs root (default study/runs)")
+    ap.add_argument("--out", default="reports/study", help="where the reports go (default reports/study)")
+    ap.add_argument("--params", default="params.yaml")
+    ap.add_argument("--no-frames", action="store_true", help="do not render Fig. 8 (the IST policy's frames)")
+    ap.add_argument("--n-boot", type=int, default=study.N_BOOT, help="bootstrap draws (default 10000)")
+    a = ap.parse_args(argv)
+    pipeline.run_stage(main, a.root, a.out, a.params, not a.no_frames, a.n_boot)
+
+
+if __name__ == "__main__":
+    cli(sys.argv[1:])

@@ -1,0 +1,295 @@
+"""The study's plan, reading, interval, table, reports and stage (ist/study.py, stages/study_tables.py); seconds."""
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from ist import study
+from ist.io import read_json, read_tsv, write_json, write_tsv
+from ist.params import level_name, load
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def params():
+    return load(ROOT / "params.yaml")
+
+
+def write_run(root: Path, alpha: str, method: str, family: str, geometry: dict, seed: int, success, returns=None,
+              layout: str = "unit", max_steps: int = 500) -> dict:
+    """One run's files exactly as stages/transfer.py writes them, below the study layout."""
+    level = level_name(family, geometry)
+    success = [int(s) for s in success]
+    returns = list(returns) if returns is not None else [float(100 * s - 50 + i) for i, s in enumerate(success)]
+    unit = root / study.alpha_dir(alpha) / method / (family if layout == "unit" else "")
+    run_dir = unit / level / f"seed{seed}"
+    write_tsv(run_dir / "episodes.tsv", [{"episode": i + 1, "step": 100 * (i + 1), "return": r, "length": 100,
+                                          "success": s} for i, (s, r) in enumerate(zip(success, returns))])
+    write_tsv(run_dir / "eval.tsv", [{"episode": 1, "return": 1.0, "length": 100, "success": 1}],
+              ["episode", "return", "length", "success"])
+    row = {"method": method, "family": family, "level": level, "seed": seed, "geometry": geometry,
+           "success_rate": sum(success) / len(success), "eval_success_rate": 1.0,
+           "mean_return": float(np.mean(returns)), "steps": 100 * len(success), "updates_per_s": 10.0,
+           "members": 9, "max_steps": max_steps, "run_seed": 123}
+    write_json(run_dir / "summary.json", row)
+    unit_summary = unit / "summary.json"
+    rows = read_json(unit_summary)["runs"] if unit_summary.exists() else []
+    write_json(unit_summary, {"method": method, "runs": rows + [row]})
+    return row
+
+
+HCH = [{"d": 2.2, "h": 0.3}, {"d": 3.2, "h": 0.3}, {"d": 3.2, "h": 0.35}]
+FLAGS = {0: [1, 0, 0, 1], 1: [1, 1, 1, 1], 2: [0, 0, 0, 1]}  # per seed: rates 0.5, 1.0, 0.25
+
+
+def fake_root(root: Path) -> Path:
+    """IST and SAC on the HCH levels at alpha auto (3 seeds), IST on one HCH level at 0.5 (2 seeds)."""
+    for method in ("ist", "sac"):
+        for geom in HCH:
+            for seed, flags in FLAGS.items():
+                write_run(root, "auto", method, "hch", geom, seed, flags if method == "ist" else [0, 0, 0, 0])
+    for seed in (0, 1):
+        write_run(root, "0.5", "ist", "hch", HCH[0], seed, [1, 1, 0, 0])
+    return root
+
+
+# ------------------------------------------------------------------------------------------ the interval
+
+
+def test_bootstrap_identical_flags_give_a_zero_width_interval():
+    assert study.bootstrap_ci([np.ones(50)] * 3) == (1.0, 1.0)
+    assert study.bootstrap_ci([np.zeros(50)] * 3) == (0.0, 0.0)
+    # runs reduced to their rates: the seed-only bootstrap of identical rates has no width
+    assert study.bootstrap_ci([0.3, 0.3, 0.3]) == pytest.approx((0.3, 0.3))
+    flags = [np.array([1, 0, 1, 0])] * 3
+    assert study.bootstrap_ci(flags, resample="seeds") == pytest.approx((0.5, 0.5))
+    lo, hi = study.bootstrap_ci(flags)  # the episode level sees that 4 episodes say little
+    assert lo < 0.5 < hi
+
+
+def test_bootstrap_contains_the_mean_and_narrows_with_episodes():
+    rng = np.random.default_rng(1)
+    runs = [rng.random(150) < p for p in (0.2, 0.35, 0.5)]
+    mean = np.mean([r.mean() for r in runs])
+    lo, hi = study.bootstrap_ci(runs)
+    assert lo < mean < hi and 0 <= lo and hi <= 1
+    few = [np.tile([1, 0], 5)] * 3  # rate 0.5, 10 episodes a run
+    many = [np.tile([1, 0], 500)] * 3  # rate 0.5, 1000 episodes a run
+    w_few = np.subtract(*study.bootstrap_ci(few)[::-1])
+    w_many = np.subtract(*study.bootstrap_ci(many)[::-1])
+    assert 0 < w_many < w_few / 5
+
+
+def test_bootstrap_is_deterministic_and_matches_explicit_episode_resampling():
+    runs = [np.array([1, 0, 0, 1, 1]), np.array([0, 0, 1]), np.array([1, 1, 1, 1, 0, 1])]
+    a = study.bootstrap_ci(runs, seed=7)
+    assert a == study.bootstrap_ci(runs, seed=7)
+    rng = np.random.default_rng(0)
+    longer = [rng.random(150) < p for p in (0.3, 0.4, 0.6)]
+    assert study.bootstrap_ci(longer, seed=7, n_boot=30) != study.bootstrap_ci(longer, seed=8, n_boot=30)
+    # values that are not 0/1 take the explicit resampling path; on 2 x flags it must agree up to Monte Carlo error
+    b = np.array(study.bootstrap_ci([2.0 * r for r in runs], seed=7)) / 2
+    assert np.allclose(a, b, atol=0.03)
+    assert np.isnan(study.bootstrap_ci([])).all()
+    with pytest.raises(ValueError, match="resample"):
+        study.bootstrap_ci(runs, resample="episodes")
+
+
+def test_seed_only_bootstrap_of_three_seeds_is_coarse():
+    rates = [0.1, 0.4, 0.9]
+    rng = np.random.default_rng(0)
+    means = np.array(rates)[rng.integers(0, 3, size=(10_000, 3))].mean(1)
+    assert len(np.unique(means.round(12))) == 10  # why the study resamples episodes as well
+
+
+# ------------------------------------------------------------------------------------------ the plan
+
+
+def test_units_cover_the_grid_and_the_arm(params):
+    us = study.units(params)
+    main = [u for u in us if u.alpha == "auto"]
+    arm = [u for u in us if u.alpha == "0.5"]
+    assert len(main) == 12 and len(arm) == 4 and len(us) == 16
+    assert len({u.name for u in us}) == 16 and len({u.path for u in us}) == 16
+    cells = {(u.method, lv.name, s) for u in main for lv in u.levels for s in u.seeds}
+    assert len(cells) == 4 * 9 * 3
+    assert {(u.method, lv.family) for u in arm for lv in u.levels} == {(m, "hch") for m in study.METHODS}
+    assert sum(u.members for u in arm) == 4 * 3 * 3
+    assert all(u.episodes >= 150 and len(u.seeds) >= 3 for u in us)
+    pss = next(u for u in us if u.name == "auto-pss-hca")
+    assert pss.max_steps == 1000 and pss.path == "alpha-auto/pss/hca" and pss.members == 9
+    assert [lv.name for lv in pss.levels] == ["hca_u8", "hca_u13.76", "hca_u19.5"]
+    assert next(u for u in us if u.name == "0.5-sac-hch").transfer_params == {
+        "env": "hch", "methods": ["sac"], "seeds": [0, 1, 2], "episodes": 150, "alpha": 0.5}
+
+
+def test_estimate_minutes_on_known_numbers(params):
+    ist = next(u for u in study.units(params) if u.name == "auto-ist-hch")
+    pss = next(u for u in study.units(params) if u.name == "auto-pss-hch")
+    # 9 members x (150 + 2 x 5 evaluation episodes) x 500 steps = 720,000 member steps; at 400/s: 30 min
+    assert study.estimate_minutes(ist, 400, overhead_minutes=0) == pytest.approx(30.0)
+    assert study.estimate_minutes(ist, 400) == pytest.approx(31.0)
+    assert study.estimate_minutes(pss, 400, overhead_minutes=0) == pytest.approx(60.0)
+    assert all(study.estimate_minutes(u, 372) <= 90 for u in study.units(params))
+    with pytest.raises(ValueError):
+        study.estimate_minutes(ist, 0)
+
+
+def test_format_alpha():
+    assert study.format_alpha("auto") == "auto" and study.format_alpha(0.5) == "0.5"
+    assert study.format_alpha("0.50") == "0.5" and study.alpha_dir(0.5) == "alpha-0.5"
+    with pytest.raises(ValueError):
+        study.format_alpha("hot")
+
+
+# ------------------------------------------------------------------------------------------ reading and the table
+
+
+def test_load_runs_reads_the_layout(tmp_path):
+    root = fake_root(tmp_path / "runs")
+    write_run(tmp_path / "flat", "auto", "pst", "hch", HCH[1], 4, [1, 0], layout="flat")  # <method>/<level>/seed<s>
+    runs = study.load_runs(root)
+    assert len(runs) == 2 * 3 * 3 + 2
+    r = next(r for r in runs if r.method == "ist" and r.seed == 2 and r.level == "hch_d3.2_h0.35")
+    assert r.alpha == "auto" and r.success.tolist() == FLAGS[2] and r.success_rate == 0.25 and r.max_steps == 500
+    flat, = study.load_runs(tmp_path / "flat")
+    assert (flat.alpha, flat.method, flat.level, flat.seed) == ("auto", "pst", "hch_d3.2_h0.3", 4)
+    assert study.load_runs(tmp_path / "nothing") == []
+    # an output being swapped in (pipeline.output_dir) is not read
+    shutil.copytree(root / "alpha-0.5" / "ist" / "hch", tmp_path / "copy")
+    shutil.move(tmp_path / "copy", root / "alpha-0.5" / "ist" / ".hch.partial")
+    assert len(study.load_runs(root)) == len(runs)
+
+
+def test_load_runs_refuses_a_summary_that_disagrees_with_its_episodes(tmp_path):
+    write_run(tmp_path, "auto", "ist", "hch", HCH[0], 0, [1, 0, 0, 0])
+    path = tmp_path / "alpha-auto/ist/hch/hch_d2.2_h0.3/seed0/summary.json"
+    s = read_json(path)
+    s["success_rate"] = 0.9
+    write_json(path, s)
+    with pytest.raises(ValueError, match="disagrees"):
+        study.load_runs(tmp_path)
+
+
+def test_study_table_rows_and_rates(tmp_path):
+    table = study.study_table(study.load_runs(fake_root(tmp_path)), n_boot=2000)
+    assert tuple(table.columns) == study.TABLE_COLUMNS
+    assert len(table) == 2 * 3 + 1
+    assert not table.duplicated(["method", "level", "alpha"]).any()
+    assert list(table["alpha"].unique()) == ["auto", "0.5"]  # auto first
+    assert list(table["method"][:6]) == ["ist"] * 3 + ["sac"] * 3
+    assert list(table["level"][:3]) == ["hch_d2.2_h0.3", "hch_d3.2_h0.3", "hch_d3.2_h0.35"]
+    ist = table[(table.method == "ist") & (table.alpha == "auto")]
+    assert np.allclose(ist["success_rate"], (0.5 + 1.0 + 0.25) / 3)  # the mean over seeds of each run's rate
+    assert (ist["seeds"] == 3).all() and (ist["episodes"] == 4).all()
+    assert ((ist["ci_low"] <= ist["success_rate"]) & (ist["success_rate"] <= ist["ci_high"])).all()
+    sac = table[table.method == "sac"]
+    assert (sac[["success_rate", "ci_low", "ci_high"]] == 0).all().all()
+    arm = table[table.alpha == "0.5"].iloc[0]
+    assert (arm.method, arm.level, arm.seeds, arm.success_rate) == ("ist", "hch_d2.2_h0.3", 2, 0.5)
+    returns = np.mean([np.mean([100 * s - 50 + i for i, s in enumerate(f)]) for f in FLAGS.values()])
+    assert ist["mean_return"].iloc[0] == pytest.approx(returns)
+    assert study.study_table([]).columns.tolist() == list(study.TABLE_COLUMNS)
+    metrics = study.flat_metrics(table)
+    assert metrics["auto.ist.hch_d2.2_h0.3.success_rate"] == pytest.approx(1.75 / 3)
+    assert metrics["0.5.ist.hch_d2.2_h0.3.seeds"] == 2 and "auto.sac.hch_d3.2_h0.35.ci_high" in metrics
+
+
+def test_table_markdown_layout(tmp_path, params):
+    runs = study.load_runs(fake_root(tmp_path))
+    table = study.study_table(runs, n_boot=2000)
+    levels = study.study_levels(params)
+    md = study.table_markdown(table, levels).splitlines()
+    assert md[0] == "| Environment | HCH |  |  | HCA |  |  | HCU |  |  |"
+    assert md[2] == ("| | d=2.2 h=0.3 | d=3.2 h=0.3 | d=3.2 h=0.35 | u=8° | u=13.76° | u=19.5° "
+                     "| h=0.25 | h=0.3 | h=0.35 |")
+    assert [line.split(" | ")[0] for line in md[3:]] == ["| IST", "| PST", "| PSS", "| SAC"]
+    ist = md[3].strip("| ").split(" | ")
+    row = table[(table.method == "ist") & (table.alpha == "auto")].iloc[0]
+    assert ist[1] == f"{100 * row.success_rate:.1f} [{100 * row.ci_low:.1f}, {100 * row.ci_high:.1f}]"
+    assert ist[4] == study.MISSING_CELL and md[4].count(study.MISSING_CELL) == 9  # PST: no runs, nothing typed in
+    assert md[6].split(" | ")[1] == "0.0 [0.0, 0.0]"
+    beside = study.beside_paper_markdown(table, levels).splitlines()
+    assert beside[4].startswith("| *IST, paper* | *93.2* |") and "*—*" in beside[10]  # SAC on HCH h=0.35
+    assert len(beside) == 3 + 8
+    full = study.study_markdown(table, levels, study.units(params), runs, caps=params["transfer"]["max_steps"])
+    assert "## Temperature fixed at 0.5" in full and "two-level percentile bootstrap" in full
+    assert "Units not run yet (13 of 16)" in full and "auto-pst-hch" in full
+    assert "0.5-ist-hch (2 of 9 runs)" in full
+    assert "auto-sac-hch_d3.2_h0.35 (4 episodes)" in full  # fewer training episodes than the planned 150
+
+
+def test_paper_table_has_every_cell():
+    levels = ["hch_d2.2_h0.3", "hch_d3.2_h0.3", "hch_d3.2_h0.35", "hca_u8", "hca_u13.76", "hca_u19.5",
+              "hcu_h0.25", "hcu_h0.3", "hcu_h0.35"]
+    assert set(study.PAPER_TABLE1) == set(study.METHODS)
+    assert all(list(v) == levels for v in study.PAPER_TABLE1.values())
+    assert sum(v is None for m in study.PAPER_TABLE1.values() for v in m.values()) == 5
+    assert study.paper_cell("ist", "hca_u8") == "100.0" and study.paper_cell("sac", "hcu_h0.3") == "—"
+
+
+def test_figures_and_frames_skip(tmp_path, params):
+    runs = study.load_runs(fake_root(tmp_path / "runs"))
+    hch = study.study_levels(params, ["hch"])
+    assert study.plot_returns(runs, hch, tmp_path / "r.png").stat().st_size > 0
+    assert study.plot_success(runs, hch, tmp_path / "s.png", alpha="0.5").stat().st_size > 0
+    notes = study.render_ist_frames(runs, params, tmp_path / "frames")
+    assert len(notes) == 3 and "policy.pt is missing" in notes[0] and "no IST run" in notes[1]
+
+
+def test_fig8_frames_of_a_tiny_ist_policy(tmp_path, params):
+    """Fig. 8 as the stage draws it, on a tiny skill network and an untrained policy (20-step episodes)."""
+    import torch
+
+    from ist import transfer
+    from ist.distill import SkillNet, save_skill_net
+    from ist.io import save_npz
+    from ist.sac import SAC, SACConfig
+
+    write_run(tmp_path / "runs", "auto", "ist", "hch", HCH[2], 0, [1, 0], max_steps=20)
+    torch.manual_seed(0)
+    (tmp_path / "skills").mkdir()
+    save_skill_net(tmp_path / "skills" / "skills.pt", SkillNet(17, 3, 6, [16]))
+    save_npz(tmp_path / "data.npz", states=np.random.default_rng(0).normal(0, 0.2, (200, 17)))
+    run, = study.load_runs(tmp_path / "runs")
+    agent = SAC(21, 4, SACConfig(hidden_sizes=(16,), buffer_size=1, compile=False, device="cpu"))  # IST: 17 + 4, |Z^| + 1
+    transfer.save_policy(run.path / "policy.pt", agent, "ist", "hch", HCH[2], 20)
+    notes = study.render_ist_frames([run], params, tmp_path / "fig", skills_dir=tmp_path / "skills",
+                                    collect_npz=tmp_path / "data.npz")
+    assert notes[0] == "hch_d3.2_h0.35: ist_hch_d3.2_h0.35.png, ist_hch_d3.2_h0.35.gif (seed 0)"
+    assert (tmp_path / "fig" / "ist_hch_d3.2_h0.35.png").stat().st_size > 0
+    assert (tmp_path / "fig" / "ist_hch_d3.2_h0.35.gif").stat().st_size > 0
+    assert "skills" in study.render_ist_frames([run], params, tmp_path / "fig2", skills_dir=tmp_path / "none")[0]
+
+
+# ------------------------------------------------------------------------------------------ the stage
+
+
+def test_stage_end_to_end(tmp_path):
+    fake_root(tmp_path / "study" / "runs")
+    shutil.copy(ROOT / "params.yaml", tmp_path / "params.yaml")
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "MPLBACKEND": "Agg"}
+    p = subprocess.run([sys.executable, str(ROOT / "stages" / "study_tables.py"), "--n-boot", "2000"], cwd=tmp_path,
+                       env=env, capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    out = tmp_path / "reports" / "study"
+    table = pd.read_csv(out / "table.csv", dtype={"alpha": str})
+    assert tuple(table.columns) == study.TABLE_COLUMNS and len(table) == 7
+    assert set(table["alpha"]) == {"auto", "0.5"}
+    md = (out / "table.md").read_text()
+    assert "| *IST, paper* |" in md and "Units not run yet" in md
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert all(isinstance(v, (int, float)) for v in metrics.values()) and len(metrics) == 7 * 6
+    figs = sorted(f.name for f in (out / "figures").iterdir())
+    assert figs == sorted([f"{k}_auto_{fam}.png" for k in ("return", "success") for fam in ("hch", "hca", "hcu")]
+                          + ["return_0.5_hch.png", "success_0.5_hch.png"])
+    assert "Fig. 8 hch_d3.2_h0.35: skipped" in p.stdout
+    assert not list((out).glob(".*"))  # no temporary files left
