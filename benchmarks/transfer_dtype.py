@@ -47,8 +47,9 @@ def main() -> None:
     for dtype in args.dtypes:
         tp = {**params["transfer"], "episodes": args.episodes, "eval_episodes": 0, "dtype": dtype}
         t = time.perf_counter()
-        runs = transfer.run_population(args.method, plan, tp, skills_dir="data/skills", diayn_dir="data/diayn",
-                                       device="cpu", compile=params["compile"])
+        inputs = None if args.method == "sac" else transfer.source_state_bound("data/collect/data.npz", tp["input_clip"])
+        runs = transfer.run_population(args.method, plan, tp, inputs=inputs, skills_dir="data/skills",
+                                       diayn_dir="data/diayn", device="cpu", compile=params["compile"])
         seconds = time.perf_counter() - t
         rows = [{"level": level_name(f, g), "seed": s, "success_rate": r["success_rate"],
                  "mean_return": r["mean_return"]} for (f, g, s), r in zip(plan, runs)]

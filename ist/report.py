@@ -87,19 +87,37 @@ def plot_pca_spectrum(shares: Sequence[float], path: str | Path, n_components: i
     return _save(fig, path)
 
 
-def plot_distill_loss(log: Sequence[dict], path: str | Path, floor: float | None = None) -> Path:
-    """Fig. 6: training and validation KL of the independent-skill network, log scale.
+def plot_distill_loss(log: Sequence[dict], path: str | Path, floor: float | None = None,
+                      best_epoch: int | None = None) -> Path:
+    """Fig. 6: the independent-skill network's KL per epoch (log scale) and, beside it, the nMSE of its mean action.
 
-    ``floor``: the lowest expected validation KL of K-sample targets (ist.distill.kl_noise_floor).
+    ``log``: ``ist.distill.train_distill``'s rows (``train_kl``, ``val_kl``; ``test_kl``, ``val_nmse``,
+    ``test_nmse`` when present). ``floor``: the lowest expected held-out KL of K-sample targets
+    (ist.distill.kl_noise_floor). ``best_epoch``: the epoch picked on validation (a dotted line).
     """
     df = pd.DataFrame(log)
-    fig, ax = plt.subplots(figsize=(6, 3.8))
+    has_nmse = "test_nmse" in df
+    fig, axes = plt.subplots(1, 2 if has_nmse else 1, figsize=(10 if has_nmse else 6, 3.8), squeeze=False)
+    ax = axes[0, 0]
     ax.semilogy(df["epoch"], df["train_kl"], color="black", label="train")
-    ax.semilogy(df["epoch"], df["val_kl"], color="black", alpha=0.35, label="validation")
+    ax.semilogy(df["epoch"], df["val_kl"], color="tab:blue", alpha=0.6, label="validation (picks the epoch)")
+    if "test_kl" in df:
+        ax.semilogy(df["epoch"], df["test_kl"], color="tab:orange", label="test (reported)")
     if floor is not None:
         ax.axhline(floor, color="tab:red", ls="--", lw=1, label="noise floor of the K-sample targets")
-    ax.set(xlabel="epoch", ylabel="KL(π̂θ ‖ N(μ, σ))", title="Distillation loss")
-    ax.legend()
+    if best_epoch is not None:
+        ax.axvline(best_epoch, color="gray", ls=":", lw=1, label=f"chosen epoch {best_epoch}")
+    ax.set(xlabel="epoch", ylabel="KL(π̂θ ‖ N(μ, σ)), nats", title="Distillation loss")
+    ax.legend(fontsize=7)
+    if has_nmse:
+        ax = axes[0, 1]
+        ax.semilogy(df["epoch"], df["val_nmse"], color="tab:blue", alpha=0.6, label="validation")
+        ax.semilogy(df["epoch"], df["test_nmse"], color="tab:orange", label="test")
+        if best_epoch is not None:
+            ax.axvline(best_epoch, color="gray", ls=":", lw=1)
+        ax.set(xlabel="epoch", ylabel="MSE(mean, μ) / Var(μ)", title="Normalised error of the mean action (held out)")
+        ax.legend(fontsize=7)
+    fig.tight_layout()
     return _save(fig, path)
 
 
@@ -200,6 +218,9 @@ def flat_metrics(runs: Iterable[dict]) -> dict[str, float]:
     """Flat DVC metrics: ``<method>.<level>.success_rate`` (mean over seeds) and friends."""
     out: dict[str, list[float]] = {}
     for r in runs:
-        for key in ("success_rate", "eval_success_rate", "mean_return"):
-            out.setdefault(f"{r['method']}.{r['level']}.{key}", []).append(float(r[key]))
+        # eval_mean_skills_success_rate and max_abs_zscore: skill methods only
+        for key in ("success_rate", "eval_success_rate", "eval_mean_skills_success_rate", "mean_return",
+                    "max_abs_zscore"):
+            if key in r:
+                out.setdefault(f"{r['method']}.{r['level']}.{key}", []).append(float(r[key]))
     return {k: float(np.mean(v)) for k, v in sorted(out.items())}

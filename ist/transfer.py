@@ -23,6 +23,7 @@ members of one ``ist.sac.PopulationSAC``; each member is the run it would be alo
 
 from __future__ import annotations
 
+import math
 import zlib
 from pathlib import Path
 from typing import Any, Callable, Sequence
@@ -53,6 +54,45 @@ def select(scores: np.ndarray, skill_actions: np.ndarray) -> np.ndarray:
     return skill_actions[int(np.argmax(scores))]
 
 
+class InputBound:
+    """The one input rule of every skill set: states as far from S~ as the skills were fitted, at most.
+
+    ``mean`` and ``std`` (each ``(17,)``) are the statistics of the key states S~
+    (``data/collect``: the states the primitive skills visit, on which the independent skills were
+    distilled). Each input is clipped to ``mean ± clip · std`` (``transfer.input_clip``; inf: off),
+    for IST's distilled network and PST's and PSS's DIAYN actor alike, and its z-score
+    ``(obs - mean) / std`` before clipping is what the runs log as their largest input z-score.
+    """
+
+    def __init__(self, mean: np.ndarray, std: np.ndarray, clip: float):
+        mean, std = np.asarray(mean, dtype=np.float64), np.asarray(std, dtype=np.float64)
+        if mean.shape != (envs.SOURCE_OBS_DIM,) or std.shape != mean.shape:
+            raise ValueError(f"input bound statistics must be ({envs.SOURCE_OBS_DIM},), got {mean.shape}, {std.shape}")
+        if not clip > 0:
+            raise ValueError(f"transfer.input_clip must be > 0 (.inf: off), got {clip!r}")
+        self.mean, self.std, self.clip = mean, np.maximum(std, 1e-6), float(clip)
+
+    @classmethod
+    def from_states(cls, states: np.ndarray, clip: float) -> "InputBound":
+        """The bound of the key states ``states`` ``(N, 17)``."""
+        states = np.asarray(states, dtype=np.float64)
+        return cls(states.mean(0), states.std(0), clip)
+
+    def __call__(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(bounded obs, largest |z-score| of each row)`` for ``obs`` ``(M, 17)``."""
+        z = (np.asarray(obs, dtype=np.float64) - self.mean) / self.std
+        zmax = np.abs(z).max(-1)
+        if math.isinf(self.clip):
+            return np.asarray(obs, dtype=np.float64), zmax
+        return self.mean + np.clip(z, -self.clip, self.clip) * self.std, zmax
+
+
+def source_state_bound(collect_npz: str | Path, clip: float) -> InputBound:
+    """The :class:`InputBound` of the key states S~ stored by the collect stage (``data/collect/data.npz``)."""
+    with np.load(collect_npz) as d:
+        return InputBound.from_states(d["states"], clip)
+
+
 class SkillSet:
     """k skills evaluated together: source observations (M, 17) -> actions (M, k, n), one forward for all.
 
@@ -62,13 +102,14 @@ class SkillSet:
 
     ``forward(x)`` maps ``[obs, onehot]`` rows to a Gaussian ``(mean, std)``; ``bound(u, onehot)``
     maps the Gaussian sample to the skill's action (tanh for DIAYN skills, the fitted range for
-    distilled ones); ``zscore(obs)``, if given, says how far out of the fitted states ``obs`` lies.
+    distilled ones); ``inputs`` (an :class:`InputBound`) bounds the observations first, the same
+    rule for every skill set.
     """
 
     def __init__(self, forward: Callable[[torch.Tensor], tuple[torch.Tensor, torch.Tensor]], k: int, n: int,
-                 bound: Callable[[torch.Tensor, torch.Tensor], torch.Tensor],
-                 zscore: Callable[[torch.Tensor], torch.Tensor] | None = None, device: torch.device | str = "cpu"):
-        self.forward, self.k, self.n, self.bound, self.zscore = forward, k, n, bound, zscore
+                 bound: Callable[[torch.Tensor, torch.Tensor], torch.Tensor], inputs: InputBound,
+                 device: torch.device | str = "cpu"):
+        self.forward, self.k, self.n, self.bound, self.inputs = forward, k, n, bound, inputs
         self.device = torch.device(device)
         self.onehots = torch.eye(k, device=self.device)
 
@@ -76,22 +117,22 @@ class SkillSet:
     def __call__(self, source_obs: np.ndarray, noise: torch.Tensor | None = None) -> dict[str, np.ndarray]:
         """``actions`` (M, k, n), float64, for ``source_obs`` (M, 17) and ``noise`` (M, k, n) (None: the means).
 
-        Also ``max_abs_zscore`` and ``max_abs_raw`` (M,): each row's largest input z-score and
-        largest action before ``bound`` (nan where not defined).
+        Also ``max_abs_zscore`` and ``max_abs_raw`` (M,): each row's largest input z-score (before
+        the input bound) and largest skill action before ``bound``.
         """
-        obs = torch.as_tensor(np.asarray(source_obs), dtype=torch.float32, device=self.device)
+        bounded, zmax = self.inputs(source_obs)
+        obs = torch.as_tensor(bounded, dtype=torch.float32, device=self.device)
         M = obs.shape[0]
         x = torch.cat([obs.repeat_interleave(self.k, 0), self.onehots.repeat(M, 1)], dim=1)
         mean, std = self.forward(x)
         u = mean if noise is None else mean + std * noise.reshape(M * self.k, self.n)
         onehots = x[:, -self.k:]
         a = self.bound(u, onehots).reshape(M, self.k, self.n)
-        z = self.zscore(obs).abs().amax(-1) if self.zscore is not None else torch.full((M,), float("nan"))
-        return {"actions": a.cpu().numpy().astype(np.float64), "max_abs_zscore": z.cpu().numpy(),
-                "max_abs_raw": u.reshape(M, -1).abs().amax(-1).cpu().numpy()}
+        return {"actions": a.cpu().numpy().astype(np.float64), "max_abs_zscore": zmax,
+                "max_abs_raw": u.reshape(M, -1).abs().amax(-1).cpu().numpy().astype(np.float64)}
 
 
-def primitive_skills(diayn_dir: str | Path, device: str = "cpu") -> SkillSet:
+def primitive_skills(diayn_dir: str | Path, inputs: InputBound, device: str = "cpu") -> SkillSet:
     """The |Z| DIAYN skills pi(a|s,z): Gaussian in the pre-tanh space, tanh-squashed like SAC."""
     from ist.diayn import load_skills
 
@@ -102,11 +143,12 @@ def primitive_skills(diayn_dir: str | Path, device: str = "cpu") -> SkillSet:
         mean, log_std = actor(x)
         return mean, log_std.exp()
 
-    return SkillSet(forward, n_skills, agent.act_dim, bound=lambda u, _: torch.tanh(u), device=agent.device)
+    return SkillSet(forward, n_skills, agent.act_dim, bound=lambda u, _: torch.tanh(u), inputs=inputs,
+                    device=agent.device)
 
 
-def independent_skills(skills_dir: str | Path, device: str = "cpu") -> SkillSet:
-    """The |Z^| distilled independent skills pi^_theta(a^|s,z^), inputs clipped and actions bounded (SkillNet)."""
+def independent_skills(skills_dir: str | Path, inputs: InputBound, device: str = "cpu") -> SkillSet:
+    """The |Z^| distilled independent skills pi^_theta(a^|s,z^), actions bounded to the range of A^ (SkillNet)."""
     from ist.distill import load_skill_net
 
     net = load_skill_net(Path(skills_dir) / "skills.pt", device=device).eval()
@@ -115,35 +157,41 @@ def independent_skills(skills_dir: str | Path, device: str = "cpu") -> SkillSet:
     def forward(x: torch.Tensor):
         return net(x[:, :-n_skills], x[:, -n_skills:])
 
-    return SkillSet(forward, n_skills, act_dim, bound=net.bound, zscore=net.zscore, device=device)
+    return SkillSet(forward, n_skills, act_dim, bound=net.bound, inputs=inputs, device=device)
 
 
-def load_skills(method: str, *, skills_dir=None, diayn_dir=None, device: str = "cpu") -> SkillSet | None:
-    """The skills a method composes or selects (None for ``sac``)."""
-    if method == "ist":
-        return independent_skills(skills_dir, device)
-    if method in ("pst", "pss"):
-        return primitive_skills(diayn_dir, device)
+def load_skills(method: str, *, inputs: InputBound | None = None, skills_dir=None, diayn_dir=None,
+                device: str = "cpu") -> SkillSet | None:
+    """The skills a method composes or selects (None for ``sac``), their inputs bounded by ``inputs``."""
+    if method not in METHODS:
+        raise ValueError(f"transfer.methods: unknown method {method!r}; allowed: {', '.join(METHODS)}")
     if method == "sac":
         return None
-    raise ValueError(f"transfer.methods: unknown method {method!r}; allowed: {', '.join(METHODS)}")
+    if inputs is None:
+        raise ValueError(f"{method}: the skills need an InputBound (ist.transfer.source_state_bound)")
+    if method == "ist":
+        return independent_skills(skills_dir, inputs, device)
+    return primitive_skills(diayn_dir, inputs, device)
 
 
 class SkillActionWrapper(gym.Wrapper):
     """Maps the transfer policy's output to an env action through k skills (IST, PST or PSS).
 
-    The skills' noise comes from the wrapper's own generator, reseeded at every episode start,
-    so training is reproducible and a resumed run sees the same skill noise as an unbroken one.
-    ``deterministic`` makes every skill act with its mean (evaluation and GIFs). The largest
-    input z-score and skill action (before bounding) seen are kept in ``max_abs_zscore`` and
-    ``max_abs_skill_action``.
+    The skills see :func:`ist.envs.skill_observation` of the target observation (``skill_obs``:
+    ``terrain``, the torso height above the ground beneath it, or ``world``). The skills' noise
+    comes from the wrapper's own generator, reseeded at every episode start, so training is
+    reproducible and a resumed run sees the same skill noise as an unbroken one.
+    ``deterministic`` makes every skill act with its mean. The largest input z-score and skill
+    action (before bounding) seen are kept in ``max_abs_zscore`` and ``max_abs_skill_action``.
     """
 
-    def __init__(self, env: gym.Env, skills: SkillSet, mode: str):
+    def __init__(self, env: gym.Env, skills: SkillSet, mode: str, skill_obs: str = "terrain"):
         super().__init__(env)
         if mode not in ("compose", "select"):
             raise ValueError(f"mode must be 'compose' or 'select', got {mode!r}")
-        self.skills, self.mode = skills, mode
+        if skill_obs not in envs.SKILL_OBS:
+            raise ValueError(f"transfer.skill_obs must be one of {', '.join(envs.SKILL_OBS)}, got {skill_obs!r}")
+        self.skills, self.mode, self.skill_obs = skills, mode, skill_obs
         dim = skills.k + 1 if mode == "compose" else skills.k
         self.action_space = gym.spaces.Box(-1.0, 1.0, (dim,), dtype=np.float32)
         self.generator = torch.Generator(device=skills.device).manual_seed(0)
@@ -156,7 +204,7 @@ class SkillActionWrapper(gym.Wrapper):
         if seed is not None:
             self.generator.manual_seed(int(seed))
         obs, info = self.env.reset(seed=seed, options=options)
-        self.source_obs = obs[: envs.SOURCE_OBS_DIM]
+        self.source_obs = envs.skill_observation(obs, self.skill_obs)
         return obs, info
 
     def draw_noise(self) -> torch.Tensor | None:
@@ -167,8 +215,9 @@ class SkillActionWrapper(gym.Wrapper):
 
     def take(self, out: dict[str, np.ndarray], row: int) -> np.ndarray:
         """Keep row ``row`` of a :class:`SkillSet` result for the next step, noting its extremes."""
-        self.max_abs_zscore = max(self.max_abs_zscore, float(out["max_abs_zscore"][row]))
-        self.max_abs_skill_action = max(self.max_abs_skill_action, float(out["max_abs_raw"][row]))
+        # fmax: a NaN (no measure) never hides the extremes measured so far, nor becomes one
+        self.max_abs_zscore = float(np.fmax(self.max_abs_zscore, out["max_abs_zscore"][row]))
+        self.max_abs_skill_action = float(np.fmax(self.max_abs_skill_action, out["max_abs_raw"][row]))
         self.pending = out["actions"][row]
         return self.pending
 
@@ -180,7 +229,7 @@ class SkillActionWrapper(gym.Wrapper):
         action = np.asarray(action, dtype=np.float64)
         env_action = compose(action, skill_actions) if self.mode == "compose" else select(action, skill_actions)
         obs, reward, terminated, truncated, info = self.env.step(env_action)
-        self.source_obs = obs[: envs.SOURCE_OBS_DIM]
+        self.source_obs = envs.skill_observation(obs, self.skill_obs)
         info["env_action"] = env_action
         return obs, reward, terminated, truncated, info
 
@@ -203,7 +252,8 @@ def batch_skill_actions(wrappers: Sequence[SkillActionWrapper], members: Sequenc
 
 
 def make_method_env(method: str, family: str, geometry: dict, max_steps: int, *, skills: SkillSet | None = None,
-                    skills_dir: str | Path | None = None, diayn_dir: str | Path | None = None, device: str = "cpu",
+                    inputs: InputBound | None = None, skills_dir: str | Path | None = None,
+                    diayn_dir: str | Path | None = None, skill_obs: str = "terrain", device: str = "cpu",
                     **make_kw: Any) -> gym.Env:
     """The target env as the method's policy sees it; ``skills`` (else loaded from the dirs) may be shared."""
     if method not in METHODS:
@@ -212,8 +262,8 @@ def make_method_env(method: str, family: str, geometry: dict, max_steps: int, *,
     if method == "sac":
         return env
     if skills is None:
-        skills = load_skills(method, skills_dir=skills_dir, diayn_dir=diayn_dir, device=device)
-    return SkillActionWrapper(env, skills, "select" if method == "pss" else "compose")
+        skills = load_skills(method, inputs=inputs, skills_dir=skills_dir, diayn_dir=diayn_dir, device=device)
+    return SkillActionWrapper(env, skills, "select" if method == "pss" else "compose", skill_obs=skill_obs)
 
 
 def sac_config(tp: dict, device: str, compile: bool = True) -> SACConfig:
@@ -226,13 +276,17 @@ def sac_config(tp: dict, device: str, compile: bool = True) -> SACConfig:
     )
 
 
-def evaluate(env: gym.Env, agent: SAC, episodes: int, seed: int) -> list[dict]:
-    """Deterministic episodes of the final policy (skills act with their means too)."""
+def evaluate(env: gym.Env, agent: SAC, episodes: int, seed: int, mean_skills: bool = False) -> list[dict]:
+    """Episodes of the final policy acting deterministically (its mean).
+
+    The skills act as in training (Eq. 10: sampled, from the wrapper's generator seeded by the
+    episode's seed), or with their means when ``mean_skills``.
+    """
     low, high = env.action_space.low, env.action_space.high
     act = lambda obs: low + (agent.act(obs, deterministic=True) + 1.0) * 0.5 * (high - low)  # noqa: E731
     wrapped = isinstance(env, SkillActionWrapper)
     if wrapped:
-        env.deterministic = True
+        env.deterministic = mean_skills
     rows = []
     for ep in range(episodes):
         r = rollout(env, act, seed=seed + ep)
@@ -242,30 +296,38 @@ def evaluate(env: gym.Env, agent: SAC, episodes: int, seed: int) -> list[dict]:
     return rows
 
 
+def _rate(rows: list[dict]) -> float:
+    return sum(e["success"] for e in rows) / len(rows) if rows else float("nan")
+
+
 def run_seed(seed: int, level: str) -> int:
     """The generator seed of the run (seed, level): the levels of one seed are independent samples."""
     return int(np.random.SeedSequence([int(seed), zlib.crc32(level.encode())]).generate_state(1)[0] & 0x7FFFFFFF)
 
 
-def run_population(method: str, runs: Sequence[tuple[str, dict, int]], tp: dict, *, skills_dir=None, diayn_dir=None,
-                   device: str = "auto", compile: bool = True, checkpoint_path=None,
-                   progress: str | None = None) -> list[dict[str, Any]]:
+def run_population(method: str, runs: Sequence[tuple[str, dict, int]], tp: dict, *, inputs: InputBound | None = None,
+                   skills_dir=None, diayn_dir=None, device: str = "auto", compile: bool = True,
+                   checkpoint_path=None, progress: str | None = None) -> list[dict[str, Any]]:
     """Several transfer runs of one method trained together, one :class:`ist.sac.PopulationSAC` member each.
 
     ``runs`` lists ``(family, geometry, seed)``; member ``i`` trains on its own env, its generators
     seeded by ``run_seed(seed, level)``, exactly as a run alone would (up to float rounding):
     ``tp['episodes']`` training episodes of at most ``tp['max_steps'][method]`` steps, then
-    ``tp['eval_episodes']`` deterministic evaluation episodes. The members' skills are one
-    network, evaluated for all members in one forward a step. Returns one dict a run: the member
-    as a one-learner agent, the per-episode training log, the evaluation log, the two success
-    rates (the paper's: successful training episodes / all training episodes; and the final
-    policy's) and, for skill methods, the largest input z-score and skill action it met.
+    ``tp['eval_episodes']`` evaluation episodes. The members' skills are one network, evaluated
+    for all members in one forward a step, on :func:`ist.envs.skill_observation` (``tp['skill_obs']``)
+    bounded by ``inputs`` (:func:`source_state_bound`; needed by ist, pst, pss). Returns one dict a
+    run: the member as a one-learner agent, the per-episode training log, the evaluation log (the
+    final policy deterministic, the skills sampled as in training), the success rates (the paper's:
+    successful training episodes / all training episodes; the final policy's; and, for skill
+    methods, the final policy's with the skills' means) and, for skill methods, the largest input
+    z-score and skill action it met.
     """
     if not runs:
         raise ValueError("run_population needs at least one (family, geometry, seed) run")
     max_steps = tp["max_steps"][method] if isinstance(tp["max_steps"], dict) else tp["max_steps"]
-    skills = load_skills(method, skills_dir=skills_dir, diayn_dir=diayn_dir, device="cpu")
-    envs_ = [make_method_env(method, family, geometry, max_steps, skills=skills) for family, geometry, _ in runs]
+    skills = load_skills(method, inputs=inputs, skills_dir=skills_dir, diayn_dir=diayn_dir, device="cpu")
+    envs_ = [make_method_env(method, family, geometry, max_steps, skills=skills, skill_obs=tp["skill_obs"])
+             for family, geometry, _ in runs]
     dims = {(e.observation_space.shape[0], e.action_space.shape[0]) for e in envs_}
     if len(dims) != 1:
         raise ValueError(f"runs of one population need envs of one observation/action size, got {sorted(dims)}")
@@ -281,18 +343,26 @@ def run_population(method: str, runs: Sequence[tuple[str, dict, int]], tp: dict,
     for i, (member_seed, env, result) in enumerate(zip(seeds, envs_, results)):
         member = agent.member(i)
         log = result.episodes[:episodes]
+        wrapped = isinstance(env, SkillActionWrapper)
+        # the extremes the skills met in training, read before the evaluation episodes add to them
+        extremes = {"max_abs_zscore": env.max_abs_zscore, "max_abs_skill_action": env.max_abs_skill_action} \
+            if wrapped else {}
         eval_rows = evaluate(env, member, tp["eval_episodes"], seed=10_000 + member_seed)
-        env.close()
         row = {
             "agent": member, "episodes": log, "eval": eval_rows,
             "success_rate": sum(e["success"] for e in log) / max(len(log), 1),
-            "eval_success_rate": (sum(e["success"] for e in eval_rows) / len(eval_rows)) if eval_rows else float("nan"),
+            "eval_success_rate": _rate(eval_rows),
             "mean_return": float(np.mean([e["return"] for e in log])) if log else float("nan"),
             "steps": result.steps, "updates_per_s": result.updates_per_s, "members": len(runs),
             "max_steps": max_steps, "run_seed": member_seed,
         }
-        if isinstance(env, SkillActionWrapper):
-            row.update(max_abs_zscore=env.max_abs_zscore, max_abs_skill_action=env.max_abs_skill_action)
+        if wrapped:
+            row.update(extremes)
+            mean_rows = evaluate(env, member, tp["eval_episodes"], seed=10_000 + member_seed, mean_skills=True)
+            row.update(eval_mean_skills_success_rate=_rate(mean_rows),
+                       eval_mean_skills_return=float(np.mean([e["return"] for e in mean_rows])) if mean_rows
+                       else float("nan"))
+        env.close()
         out.append(row)
     return out
 
@@ -302,12 +372,18 @@ def run(method: str, family: str, geometry: dict, seed: int, tp: dict, **kw: Any
     return run_population(method, [(family, geometry, seed)], tp, **kw)[0]
 
 
-def save_policy(path: str | Path, agent: SAC, method: str, family: str, geometry: dict, max_steps: int) -> None:
+def policy_state(agent: SAC) -> dict[str, Any]:
+    """What :func:`save_policy` keeps of a trained agent: its actor's state dict and sizes (plain, picklable data)."""
+    return {"actor": agent.actor.state_dict(), "obs_dim": agent.obs_dim, "act_dim": agent.act_dim,
+            "hidden_sizes": list(agent.config.hidden_sizes)}
+
+
+def save_policy(path: str | Path, agent: SAC | dict, method: str, family: str, geometry: dict, max_steps: int) -> None:
+    """The final policy as ``policy.pt``; ``agent`` is the agent or its :func:`policy_state` (the same file)."""
     from ist.io import save_torch
 
-    save_torch(path, {"actor": agent.actor.state_dict(), "obs_dim": agent.obs_dim, "act_dim": agent.act_dim,
-                      "hidden_sizes": list(agent.config.hidden_sizes), "method": method, "family": family,
-                      "geometry": dict(geometry), "max_steps": max_steps})
+    state = agent if isinstance(agent, dict) else policy_state(agent)
+    save_torch(path, {**state, "method": method, "family": family, "geometry": dict(geometry), "max_steps": max_steps})
 
 
 def load_policy(path: str | Path, device: str = "cpu") -> tuple[SAC, dict]:

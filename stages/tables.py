@@ -82,11 +82,14 @@ def draw(params: dict, runs: list[dict], levels: list[tuple], labels: dict, fig:
     if tp["gifs"] and "ist" in methods:
         from ist.render import render_frames, save_gif, save_strip
 
+        inputs = transfer.source_state_bound(pipeline.require("data/collect/data.npz", "collect_states_actions"),
+                                             tp["input_clip"])
         for fam, geom, lvl in levels:
             agent, meta = transfer.load_policy(f"data/transfer/ist/{lvl}/seed{tp['seeds'][0]}/policy.pt")
-            env = transfer.make_method_env("ist", fam, geom, tp["max_steps"]["ist"], skills_dir="data/skills",
+            # the policy as trained and evaluated: deterministic, its skills sampled (seeded by the episode)
+            env = transfer.make_method_env("ist", fam, geom, tp["max_steps"]["ist"], inputs=inputs,
+                                           skills_dir="data/skills", skill_obs=tp["skill_obs"],
                                            render_mode="rgb_array", width=320, height=240)
-            env.deterministic = True
             frames = render_frames(env, policy=lambda o: agent.act(o, deterministic=True), steps=tp["max_steps"]["ist"],
                                    every=4)
             save_gif(frames, fig / f"ist_{lvl}.gif", fps=5)

@@ -2,8 +2,11 @@ import numpy as np
 import pytest
 import torch
 
-from ist.transfer import SkillActionWrapper, SkillSet, compose, select
+from ist import envs
+from ist.transfer import InputBound, SkillActionWrapper, SkillSet, compose, select
 from ist.envs import make
+
+UNBOUNDED = InputBound(np.zeros(17), np.ones(17), np.inf)
 
 
 def test_compose_is_weighted_sum_plus_bias_clipped():
@@ -28,7 +31,7 @@ def _fake_skills(k: int, n: int) -> SkillSet:
         z = x[:, -k:].argmax(1, keepdim=True).float()
         mean = 0.1 * (z + 1) * torch.ones(len(x), n) + 0.01 * x[:, :1]
         return mean, torch.full_like(mean, 0.3)
-    return SkillSet(forward, k, n, bound=lambda u, _: torch.tanh(u))
+    return SkillSet(forward, k, n, bound=lambda u, _: torch.tanh(u), inputs=UNBOUNDED)
 
 
 @pytest.mark.parametrize("mode", ["compose", "select"])
@@ -43,7 +46,7 @@ def test_wrapper_sends_the_composite_or_selected_action_to_the_env(mode):
         a = rng.uniform(-1, 1, env.action_space.shape)
         # The skills' actions for this step, drawn from a copy of the wrapper's generator state.
         state = env.generator.get_state()
-        expected_skill_actions = skills(obs[None, :17], env.draw_noise()[None])["actions"][0]
+        expected_skill_actions = skills(envs.skill_observation(obs[None]), env.draw_noise()[None])["actions"][0]
         env.generator.set_state(state)
         obs, _, _, _, info = env.step(a)
         expected = compose(a, expected_skill_actions) if mode == "compose" else expected_skill_actions[np.argmax(a)]
@@ -76,9 +79,9 @@ def _distilled_skill_set(k: int = 3, clip: float = 5.0):
     torch.manual_seed(0)
     net = SkillNet(17, k, 6, [32]).eval()
     net.set_normalisation(torch.zeros(17), 0.1 * torch.ones(17), torch.zeros(k, 6), torch.ones(k, 6))
-    net.set_bounds(clip, -2.0 * np.ones((k, 6)), 2.0 * np.ones((k, 6)))
+    net.set_bounds(-2.0 * np.ones((k, 6)), 2.0 * np.ones((k, 6)))
     fwd = lambda x: net(x[:, :-k], x[:, -k:])  # noqa: E731
-    return SkillSet(fwd, k, 6, bound=net.bound, zscore=net.zscore)
+    return SkillSet(fwd, k, 6, bound=net.bound, inputs=InputBound(np.zeros(17), 0.1 * np.ones(17), clip))
 
 
 def test_a_populations_batched_skill_actions_equal_each_envs_own():
@@ -130,24 +133,117 @@ def test_each_level_of_a_seed_gets_its_own_generators():
     assert len(seeds) == 4 and run_seed(0, "hca_u8") == run_seed(0, "hca_u8") != run_seed(1, "hca_u8")
 
 
-@pytest.mark.parametrize("method", ["sac", "ist"])
-def test_runs_trained_as_one_population_match_runs_alone(method, tmp_path):
+def _save_tiny_diayn(path, n_skills: int = 4):
+    """A random DIAYN skill policy in data/diayn's format (policy.pt)."""
+    from ist.io import save_torch
+    from ist.sac import SAC, SACConfig
+
+    torch.manual_seed(1)
+    agent = SAC(17 + n_skills, 6, SACConfig(hidden_sizes=(16,), buffer_size=1, compile=False, device="cpu"))
+    path.mkdir(parents=True, exist_ok=True)
+    save_torch(path / "policy.pt", {"actor": agent.actor.state_dict(), "n_skills": n_skills, "hidden_sizes": [16],
+                                    "obs_dim": 17 + n_skills, "act_dim": 6})
+    return path
+
+
+def _save_tiny_skill_net(path):
     from ist.distill import SkillNet, save_skill_net
-    from ist.transfer import run, run_population
 
     torch.manual_seed(0)
-    save_skill_net(tmp_path / "skills.pt", SkillNet(17, 3, 6, [16]))
+    path.mkdir(parents=True, exist_ok=True)
+    save_skill_net(path / "skills.pt", SkillNet(17, 3, 6, [16]))
+    return path
+
+
+def test_skill_observation_is_the_height_above_the_ground_beneath():
+    env = make("hcu", h=0.3)
+    obs, _ = env.reset(seed=0)
+    np.testing.assert_allclose(envs.skill_observation(obs), obs[:17], atol=1e-12)  # flat ground: the same
+    np.testing.assert_array_equal(envs.skill_observation(obs, "world"), obs[:17])
+    base = env.unwrapped
+    qpos = base.data.qpos.copy()
+    qpos[0], qpos[1] = 4.0, 0.6 - 0.1  # over the second step (0.6 m), torso 0.6 - 0.1 + 0.7 = 1.2 m high
+    base.set_state(qpos, np.zeros(9))
+    obs = base._get_obs()
+    assert obs[0] == pytest.approx(0.5)  # world: 0.5 m above its start height
+    assert envs.skill_observation(obs)[0] == pytest.approx(0.5 - 0.6)  # terrain: as if 0.1 m low on flat ground
+    np.testing.assert_array_equal(envs.skill_observation(obs)[1:], obs[1:17])
+    with pytest.raises(ValueError, match="transfer.skill_obs must be one of terrain, world"):
+        envs.skill_observation(obs, "ground")
+    env.close()
+
+
+def test_every_skill_method_gets_the_same_bounded_terrain_relative_input(tmp_path):
+    """IST's distilled network and PST's / PSS's DIAYN actor see identical inputs: terrain-relative, one bound."""
+    from ist.transfer import load_skills, make_method_env
+
+    rng = np.random.default_rng(0)
+    states = rng.normal(0.0, 0.2, (500, 17))  # stand-in key states S~
+    bound = InputBound.from_states(states, 2.0)
+    seen = {}
+    for method in ("ist", "pst", "pss"):
+        skills = load_skills(method, inputs=bound, skills_dir=_save_tiny_skill_net(tmp_path / "skills"),
+                             diayn_dir=_save_tiny_diayn(tmp_path / "diayn"))
+        forward, rows = skills.forward, []
+        skills.forward = lambda x, f=forward, r=rows: (r.append(x[:, :17].numpy().copy()), f(x))[1]
+        env = make_method_env(method, "hcu", {"h": 0.3}, 50, skills=skills)
+        env.reset(seed=0)
+        base = env.unwrapped
+        qpos = base.data.qpos.copy()
+        qpos[0], qpos[1], qpos[3] = 4.0, 0.6 - 0.1, 1.0  # over the second step, the back thigh far out of S~
+        base.set_state(qpos, np.zeros(9))
+        env.source_obs = envs.skill_observation(base._get_obs())
+        env.step(np.zeros(env.action_space.shape))
+        seen[method] = (rows[0][0], env.max_abs_zscore)
+        env.close()
+    (x_ist, z_ist), (x_pst, z_pst), (x_pss, z_pss) = seen["ist"], seen["pst"], seen["pss"]
+    np.testing.assert_array_equal(x_ist, x_pst)
+    np.testing.assert_array_equal(x_ist, x_pss)
+    assert z_ist == z_pst == z_pss > 4.0  # the thigh lies ~5 std outside S~, and every method logs it
+    lo, hi = bound.mean - 2.0 * bound.std, bound.mean + 2.0 * bound.std
+    assert np.all(x_ist >= lo - 1e-6) and np.all(x_ist <= hi + 1e-6)
+    assert x_ist[0] == pytest.approx(-0.1, abs=1e-6)  # terrain-relative height, inside the bound
+    assert x_ist[2] == pytest.approx(hi[2], abs=1e-6) and hi[2] < 1.0  # the thigh angle clipped to the bound
+
+
+def test_input_bound_clips_to_mean_plus_minus_clip_std_and_reports_the_zscore():
+    bound = InputBound(np.arange(17.0), np.full(17, 0.5), 3.0)
+    obs = np.arange(17.0)[None] + np.array([[10.0] + [0.25] * 16])
+    bounded, z = bound(obs)
+    assert z[0] == pytest.approx(20.0)  # 10 / 0.5
+    assert bounded[0, 0] == pytest.approx(0.0 + 3.0 * 0.5)
+    np.testing.assert_allclose(bounded[0, 1:], obs[0, 1:])  # within the bound: untouched
+    off, _ = InputBound(np.zeros(17), np.ones(17), np.inf)(obs)
+    np.testing.assert_array_equal(off, obs)
+    with pytest.raises(ValueError, match="transfer.input_clip must be > 0"):
+        InputBound(np.zeros(17), np.ones(17), 0.0)
+
+
+@pytest.mark.parametrize("method", ["sac", "ist", "pst"])
+def test_runs_trained_as_one_population_match_runs_alone(method, tmp_path):
+    from ist.transfer import run, run_population
+
+    dirs = {"skills_dir": _save_tiny_skill_net(tmp_path / "skills"), "diayn_dir": _save_tiny_diayn(tmp_path / "diayn"),
+            "inputs": None if method == "sac" else InputBound(np.zeros(17), np.full(17, 0.1), 5.0)}
     tp = {"episodes": 2, "eval_episodes": 1, "max_steps": 30, "hidden_sizes": [32, 32], "lr": 1e-3, "gamma": 0.99,
           "tau": 0.02, "batch_size": 16, "buffer_size": 200, "learning_starts": 20, "alpha": "auto",
-          "checkpoint_every": 1000, "dtype": "float32"}
+          "checkpoint_every": 1000, "dtype": "float32", "skill_obs": "terrain"}
     plan = [("hch", {"d": 2.2, "h": 0.3}, 0), ("hcu", {"h": 0.25}, 1)]
-    together = run_population(method, plan, tp, device="cpu", compile=False, skills_dir=tmp_path)
+    together = run_population(method, plan, tp, device="cpu", compile=False, **dirs)
     for (family, geometry, seed), r in zip(plan, together):
-        alone = run(method, family, geometry, seed, tp, device="cpu", compile=False, skills_dir=tmp_path)
+        alone = run(method, family, geometry, seed, tp, device="cpu", compile=False, **dirs)
+        if method != "sac":  # every skill method logs its extremes (PST's were once a NaN swallowed into 0.0)
+            assert np.isfinite(r["max_abs_zscore"]) and r["max_abs_zscore"] > 1.0
+            assert r["max_abs_zscore"] == pytest.approx(alone["max_abs_zscore"], rel=1e-5)
+            assert 0.0 <= r["eval_mean_skills_success_rate"] <= 1.0
         assert r["members"] == 2 and alone["members"] == 1
         assert [e["length"] for e in r["episodes"]] == [e["length"] for e in alone["episodes"]] == [30, 30]
+        # float rounding of the batched update, amplified by contacts: PST's random actor is the most
+        # chaotic here (with no update in the run, learning_starts > 60, its episodes are bit-identical)
+        rtol = 2e-3 if method == "pst" else 1e-4
         np.testing.assert_allclose([e["return"] for e in r["episodes"]], [e["return"] for e in alone["episodes"]],
-                                   rtol=1e-4, atol=1e-4)
-        np.testing.assert_allclose(r["eval"][0]["return"], alone["eval"][0]["return"], rtol=1e-4, atol=1e-4)
+                                   rtol=rtol, atol=1e-4)
+        np.testing.assert_allclose(r["eval"][0]["return"], alone["eval"][0]["return"], rtol=rtol, atol=1e-4)
         for name, p in alone["agent"].actor.state_dict().items():
-            torch.testing.assert_close(r["agent"].actor.state_dict()[name], p, rtol=1e-4, atol=1e-4)
+            wtol = 1e-4 if method != "pst" else 2e-2
+            torch.testing.assert_close(r["agent"].actor.state_dict()[name], p, rtol=wtol, atol=wtol)
