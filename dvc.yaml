@@ -7,7 +7,7 @@ stages:
       - stages/pretrain_diayn.py
       - ist/sac
       - ist/diayn.py
-      - ist/envs.py
+      - ist/source.py       # the source env only: target envs (ist/envs.py) never retrain the skills
       - ist/gl.py
       - ist/rollout.py
       - ist/collect.py
@@ -37,8 +37,9 @@ stages:
       - ist/collect.py
       - ist/diayn.py
       - ist/sac
-      - ist/envs.py
+      - ist/source.py
       - ist/gl.py
+      - ist/rollout.py
       - data/diayn
     params:
       - seed
@@ -102,8 +103,10 @@ stages:
     deps:
       - stages/transfer.py
       - ist/transfer.py
+      - ist/executor.py
       - ist/sac
       - ist/envs.py
+      - ist/source.py
       - ist/gl.py
       - ist/rollout.py
       - ist/distill.py
@@ -111,6 +114,7 @@ stages:
       - ist/params.py
       - data/diayn
       - data/skills
+      - data/collect       # the key states S~ bound every skill method's inputs (transfer.input_clip)
     params:
       - seed
       - device
@@ -128,11 +132,14 @@ stages:
       - ist/report.py
       - ist/render.py
       - ist/envs.py
+      - ist/source.py
       - ist/gl.py
       - ist/transfer.py
       - ist/diayn.py
       - data/transfer
       - data/diayn
+      - data/skills
+      - data/collect
       - reports/diayn_length.tsv
     params:
       - transfer
@@ -175,9 +182,15 @@ plots:
   - distill_loss:
       x: epoch
       y:
-        reports/plots/distill.tsv: [train_kl, val_kl]
-      title: Distillation loss (Fig. 6)
+        reports/plots/distill.tsv: [train_kl, val_kl, test_kl]
+      title: Distillation loss (Fig. 6; validation picks the epoch, test is reported)
       y_label: KL
+  - distill_nmse:
+      x: epoch
+      y:
+        reports/plots/distill.tsv: [val_nmse, test_nmse]
+      title: Normalised error of the distilled mean action (MSE / Var of mu, held-out trajectories)
+      y_label: nMSE
   - reports/plots/transfer:
       x: episode
       y: [ist, pst, pss, sac]

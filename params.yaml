@@ -31,7 +31,7 @@ pretrain:          # DIAYN on the source env hc (paper Sec. 3, Eq. 1-2)
   gifs: true             # render one GIF per skill into reports/figures/skills/
 
 collect:           # Eq. 3-4: key states S~ and primitive actions A_z
-  L: 5                   # trajectories per skill
+  L: 20                  # trajectories per skill (held-out distillation KL falls with L: reports/distill_sweep.tsv)
   T: 250                 # steps per trajectory (paper: 250; Fig. 6 also 150)
   K: 100                 # actions sampled per (skill, state), >= 4: mu, sigma of Eq. 8 are K-sample estimates
   sampling: skills       # skills = the paper's key subset; random = Fig. 6 ablation (uniform-random policy)
@@ -45,12 +45,15 @@ ica:               # Eq. 5-7: PCA spectrum (Fig. 1), |Z^| and FastICA
   tol: 0.000001
 
 distill:           # Eq. 8-9: independent-skill network by Gaussian KL
-  hidden_sizes: [256, 256]
+  hidden_sizes: [256, 256]  # with L = 20: test KL 1.76, nMSE 0.057 (3x256 at L = 40: 1.53, 0.064, 2.5x the time)
   epochs: 100
-  batch_size: 256
+  batch_size: 86         # samples a step: (state, skill) pairs, or with per_skill_head states with all their skills
+                         # (86 states x 3 skills = 258 pairs, the pairs a step of the one-head 256)
   lr: 0.001
-  val_fraction: 0.1      # share of S~ held out for the validation curve (Fig. 6)
-  input_clip: 5.0        # > 0: the skill network clips its standardised inputs to +-input_clip standard deviations (.inf: off)
+  val_fraction: 0.1      # share of S~'s trajectories held out for validation: it picks the epoch (Fig. 6)
+  test_fraction: 0.1     # share of S~'s trajectories held out for test: reported (reports/distill.json), never used to choose
+  per_skill_head: true   # true: a shared body on the observation and one output layer per independent skill
+  sigma_floor: 0.0       # floor of the target std, a fraction of each skill's scale (0: off)
 
 transfer:          # Sec. 5-6: IST, PST, PSS and SAC on the target envs (Table 1, Fig. 7)
   env: hch               # hch | hca | hcu | all   (each family has three Table 1 levels, below)
@@ -68,9 +71,25 @@ transfer:          # Sec. 5-6: IST, PST, PSS and SAC on the target envs (Table 1
   buffer_size: 100000
   learning_starts: 256   # one update a step after this many samples (authors' code)
   alpha: auto            # SAC temperature: auto (target entropy -|A|) or a fixed float
-  dtype: bfloat16        # float32 | bfloat16 (autocast of the update's matrix products; same results within seed noise, README)
+  dtype: float32         # float32 | bfloat16 (autocast of the update's matrix products). bf16 is 1.45x faster end to end
+                         # on CPUs with AMX but about 3x slower where it is emulated (this project's CPU now: README)
+  skill_obs: terrain     # terrain | world: the skills' torso height above the ground beneath it (terrain, as on the
+                         # flat ground they learned on; a deviation, README) or in world terms (the authors')
+  input_clip: 5.0        # every skill method's inputs clipped to the key states' mean +- input_clip std (.inf: off)
   checkpoint_every: 5000
+  shards: 1              # populations each method's levels x seeds are split into (contiguous, as even as possible;
+                         # at most one a run). Tracked: members trained apart round differently. README, "Running on a cluster"
   gifs: true             # Fig. 8: GIF and frame strip of the final IST policy per level
+
+executor:          # where the transfer shards run. Not a stage param: it changes no result (same threads, same machine kind)
+  kind: local            # local: one shard after another in the stage's process | ray: each shard a Ray task
+  address: null          # ray only. null: start a fresh local Ray on this machine | auto: join the cluster started
+                         # here by `ray start` | HOST:PORT: join that cluster's head
+  num_cpus: auto         # torch threads (and Ray CPUs) per shard. auto: local keeps torch's default (all cores, or
+                         # OMP_NUM_THREADS); ray gives each task the cluster's CPUs / shards (at least 1, at most a node's)
+  object_store_memory: null  # bytes, for a local Ray only (null: Ray's default, 30 % of RAM); at least 78643200
+  retries: 2             # ray: times a shard whose task was lost (a node died) is resubmitted, from its last checkpoint
+  checkpoint_seconds: 60 # ray: the least seconds between two checkpoints a task sends back (0: every one written)
 
 envs:              # Table 1 levels: the geometry of each target family
   hch: {levels: [{d: 2.2, h: 0.3}, {d: 3.2, h: 0.3}, {d: 3.2, h: 0.35}]}   # finish line d, hurdle height h (m)

@@ -90,6 +90,13 @@ def _input_clip(key: str, v: Any) -> float:
     raise ParamError(f"{key} must be a number > 0 (standard deviations; .inf: no clipping), got {v!r}")
 
 
+def _sigma_floor(key: str, v: Any) -> float:
+    """A floor of the distillation's target std, a fraction of each skill's output scale: in [0, 1); 0 is off."""
+    if isinstance(v, (int, float)) and not isinstance(v, bool) and 0.0 <= float(v) < 1.0:  # NaN fails
+        return float(v)
+    raise ParamError(f"{key} must be a number in [0, 1) (a fraction of each skill's scale; 0: off), got {v!r}")
+
+
 def _n_components(key: str, v: Any) -> int | str:
     if v == "auto":
         return v
@@ -151,6 +158,37 @@ def _seeds(key: str, v: Any) -> list[int]:
 
 
 FAMILIES = ("hch", "hca", "hcu")
+EXECUTOR_KINDS = ("local", "ray")
+RAY_MIN_OBJECT_STORE = 75 * 1024 * 1024  # Ray refuses a smaller object store (ray_constants)
+
+
+def _ray_address(key: str, v: Any) -> str | None:
+    """null (a fresh local Ray), ``auto`` (the cluster ``ray start`` made on this machine) or ``HOST:PORT``."""
+    if v is None or v == "auto":
+        return v
+    host, _, port = v.rpartition(":") if isinstance(v, str) else ("", "", "")
+    if host and not any(c.isspace() for c in host) and port.isdigit() and 1 <= int(port) <= 65535:
+        return v
+    raise ParamError(f"{key} must be null (start a local Ray), auto (join the cluster on this machine) "
+                     f"or HOST:PORT (a cluster's head), got {v!r}")
+
+
+def _num_cpus(key: str, v: Any) -> int | str:
+    if v == "auto":
+        return v
+    if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+        raise ParamError(f"{key} must be 'auto' or an integer >= 1 (torch threads and Ray CPUs a shard), got {v!r}")
+    return v
+
+
+def _object_store_memory(key: str, v: Any) -> int | None:
+    if v is None:
+        return v
+    if isinstance(v, bool) or not isinstance(v, int) or v < RAY_MIN_OBJECT_STORE:
+        raise ParamError(f"{key} must be null (Ray's default) or an integer >= {RAY_MIN_OBJECT_STORE} (bytes), "
+                         f"got {v!r}")
+    return v
+
 
 SCHEMA: dict[str, Any] = {
     "seed": _int(0),
@@ -197,7 +235,9 @@ SCHEMA: dict[str, Any] = {
         "batch_size": _int(1),
         "lr": _float(0, lo_open=True),
         "val_fraction": _float(0, 0.9, lo_open=True),
-        "input_clip": _input_clip,
+        "test_fraction": _float(0, 0.9, lo_open=True),
+        "per_skill_head": _bool,
+        "sigma_floor": _sigma_floor,
     },
     "transfer": {
         "env": _choice(*FAMILIES, "all"),
@@ -215,8 +255,19 @@ SCHEMA: dict[str, Any] = {
         "learning_starts": _int(0),
         "alpha": _alpha,
         "dtype": _choice("float32", "bfloat16"),
+        "skill_obs": _choice("terrain", "world"),  # ist.envs.SKILL_OBS (literal: no MuJoCo import here)
+        "input_clip": _input_clip,
         "checkpoint_every": _int(1),
+        "shards": _int(1),  # at most the runs of a method: _check_across
         "gifs": _bool,
+    },
+    "executor": {  # where the transfer shards run (ist.executor); not a stage param: it changes no result
+        "kind": _choice(*EXECUTOR_KINDS),
+        "address": _ray_address,
+        "num_cpus": _num_cpus,
+        "object_store_memory": _object_store_memory,
+        "retries": _int(0),
+        "checkpoint_seconds": _float(0),
     },
     "envs": None,  # checked by _check_envs against ist.envs.validate_geometry
 }
@@ -302,10 +353,17 @@ def _check_across(out: dict) -> None:
     if pre["steps"] <= pre["learning_starts"]:  # SAC updates once step > learning_starts
         raise ParamError(f"pretrain.steps must be an integer > pretrain.learning_starts={pre['learning_starts']} "
                          f"(DIAYN makes no update before that many steps), got {pre['steps']}")
-    for m in pre["milestones"]:  # those at or past pretrain.steps are not reached: the stage skips them
+    for m in pre["milestones"]:  # one at pretrain.steps is the final measurement itself
+        if m > pre["steps"]:
+            raise ParamError(f"pretrain.milestones must not exceed pretrain.steps={pre['steps']} "
+                             f"(training ends there: the milestone would never be measured), got {m}")
         if m % pre["episode_steps"]:
             raise ParamError(f"pretrain.milestones must be multiples of pretrain.episode_steps={pre['episode_steps']} "
                              f"(a milestone ends an episode), got {m}")
+    d = out["distill"]
+    if d["val_fraction"] + d["test_fraction"] >= 1.0:
+        raise ParamError(f"distill.val_fraction + distill.test_fraction must be < 1 (the rest trains), got "
+                         f"{d['val_fraction']} + {d['test_fraction']}")
     tp = out["transfer"]
     cap, method = min((tp["max_steps"][m], m) for m in tp["methods"])
     budget = tp["episodes"] * cap  # env steps, at most (success ends an episode early)
@@ -314,6 +372,12 @@ def _check_across(out: dict) -> None:
             f"transfer.learning_starts must be < transfer.episodes x transfer.max_steps.{method} = "
             f"{tp['episodes']} x {cap} = {budget}, the most env steps a {method} run takes "
             f"(SAC makes no update before learning_starts), got {tp['learning_starts']}")
+    n_levels = sum(len(out["envs"][fam]["levels"]) for fam in families(out))
+    runs = n_levels * len(tp["seeds"])
+    if tp["shards"] > runs:  # an error, not a clamp: shards is tracked, so a silent clamp would hide a typo
+        raise ParamError(
+            f"transfer.shards must be an integer in [1, {runs}] (transfer.env={tp['env']}: {n_levels} levels x "
+            f"{len(tp['seeds'])} seeds = {runs} runs a method, at least one run a shard), got {tp['shards']}")
 
 
 def load(path: str | Path = "params.yaml") -> dict:

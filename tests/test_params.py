@@ -58,10 +58,23 @@ def test_shipped_params_are_valid_and_select_the_hch_levels():
     ("pretrain.milestones", [200000, 100000], r"pretrain\.milestones must be a list of increasing positive integers"),
     ("pretrain.disc_features", "pose", r"pretrain\.disc_features must be one of full, qvel, x_velocity; got 'pose'"),
     ("pretrain.dtype", "float16", r"pretrain\.dtype must be one of float32, bfloat16; got 'float16'"),
-    ("distill.input_clip", 0, r"distill\.input_clip must be a number > 0 \(standard deviations; \.inf: no clipping\), got 0$"),
-    ("distill.input_clip", -1.0, r"distill\.input_clip must be a number > 0"),
-    ("distill.input_clip", "5", r"distill\.input_clip must be a number > 0"),
-    ("distill.input_clip", float("nan"), r"distill\.input_clip must be a number > 0"),
+    ("transfer.input_clip", 0, r"transfer\.input_clip must be a number > 0 \(standard deviations; \.inf: no clipping\), got 0$"),
+    ("transfer.input_clip", -1.0, r"transfer\.input_clip must be a number > 0"),
+    ("transfer.input_clip", "5", r"transfer\.input_clip must be a number > 0"),
+    ("transfer.input_clip", float("nan"), r"transfer\.input_clip must be a number > 0"),
+    ("transfer.skill_obs", "ground", r"transfer\.skill_obs must be one of terrain, world; got 'ground'"),
+    ("distill.test_fraction", 0, r"distill\.test_fraction must be a finite number in \(0, 0\.9\], got 0\.0$"),
+    ("distill.test_fraction", 0.95, r"distill\.test_fraction must be a finite number in \(0, 0\.9\]"),
+    ("distill.per_skill_head", "yes", r"distill\.per_skill_head must be true or false, got 'yes'$"),
+    ("distill.sigma_floor", 1.0, r"distill\.sigma_floor must be a number in \[0, 1\) \(a fraction of each skill's "
+                                 r"scale; 0: off\), got 1\.0$"),
+    ("distill.sigma_floor", -0.1, r"distill\.sigma_floor must be a number in \[0, 1\)"),
+    ("distill.sigma_floor", float("nan"), r"distill\.sigma_floor must be a number in \[0, 1\)"),
+    ("distill.input_clip", 5.0, r"distill\.input_clip is not a known key"),  # moved to transfer.input_clip
+    ("distill.val_fraction", 0.9, r"distill\.val_fraction \+ distill\.test_fraction must be < 1 \(the rest trains\), "
+                                  r"got 0\.9 \+ 0\.1$"),
+    ("pretrain.milestones", [100000, 500000], r"pretrain\.milestones must not exceed pretrain\.steps=400000 "
+                                              r"\(training ends there: the milestone would never be measured\), got 500000$"),
     ("transfer.lr", float("nan"), r"transfer\.lr must be a finite number in \(0, inf\), got nan"),
     ("transfer.max_steps", 0, r"transfer\.max_steps must be an integer >= 1 \(every method\) or a mapping of "
                               r"exactly ist, pst, pss, sac to integers >= 1, got 0$"),
@@ -101,7 +114,7 @@ def test_pretrain_steps_must_pass_learning_starts():
         validate(_with("pretrain.steps", 100))
     with pytest.raises(ParamError, match=r"pretrain\.steps must be an integer > pretrain\.learning_starts=5000"):
         validate(_with("pretrain.steps", 5000))
-    validate(_with("pretrain.steps", 5001))
+    validate(_with("pretrain.steps", 5001, "pretrain.milestones", []))
 
 
 def test_transfer_budget_must_pass_learning_starts():
@@ -129,9 +142,10 @@ def test_new_keys_and_their_defaults():
     params = validate(PARAMS)
     assert params["pretrain"]["disc_features"] == "x_velocity"  # a deviation from the paper's "full": README, "Skills that move"
     assert params["pretrain"]["dtype"] == "float32"
-    assert params["distill"]["input_clip"] == 5.0
-    assert validate(_with("distill.input_clip", float("inf")))["distill"]["input_clip"] == float("inf")  # .inf: off
-    for key in ("pretrain.disc_features", "pretrain.dtype", "distill.input_clip", "transfer.max_steps"):
+    assert params["transfer"]["input_clip"] == 5.0 and params["transfer"]["skill_obs"] == "terrain"
+    assert validate(_with("transfer.input_clip", float("inf")))["transfer"]["input_clip"] == float("inf")  # .inf: off
+    for key in ("pretrain.disc_features", "pretrain.dtype", "transfer.input_clip", "transfer.skill_obs",
+                "transfer.max_steps"):
         p = copy.deepcopy(PARAMS)
         group, name = key.split(".")
         del p[group][name]
@@ -165,11 +179,11 @@ def test_the_pipeline_tests_tiny_params_are_valid():
     assert tiny["transfer"]["max_steps"] == {m: mod.TINY["transfer"]["max_steps"] for m in METHODS}
 
 
-@pytest.mark.parametrize("milestones, bad", [([10_100], 10_100), ([50_000, 120_001], 120_001)])
+@pytest.mark.parametrize("milestones, bad", [([10_100], 10_100), ([50_000, 90_001], 90_001)])
 def test_milestones_end_episodes(milestones, bad):
     p = _with("pretrain.milestones", milestones, "pretrain.steps", 100_000, "pretrain.episode_steps", 250)
     with pytest.raises(ParamError, match=r"pretrain\.milestones must be multiples of pretrain\.episode_steps=250 "
                                          rf"\(a milestone ends an episode\), got {bad}$"):
         validate(p)
-    ok = _with("pretrain.milestones", [250, 50_000, 200_000], "pretrain.steps", 100_000)
-    assert validate(ok)["pretrain"]["milestones"] == [250, 50_000, 200_000]  # 200k is past steps: skipped by the stage
+    ok = _with("pretrain.milestones", [250, 50_000, 100_000], "pretrain.steps", 100_000)
+    assert validate(ok)["pretrain"]["milestones"] == [250, 50_000, 100_000]  # one at the end: the final measurement
