@@ -60,7 +60,7 @@ transfer:          # Sec. 5-6: IST, PST, PSS and SAC on the target envs (Table 1
   methods: [ist, pst, pss, sac]
   seeds: [0]             # one training run per seed and level (paper: several)
   episodes: 20           # training episodes per run (paper: 1000; the study: 150). 20 keeps `dvc repro` under an hour
-                         # on this CPU (no AMX): 40 took about 90 min (README)
+                         # on this CPU (no AMX): 40 would take an estimated 90 min (README)
   eval_episodes: 5       # deterministic episodes of the final policy (beyond the paper)
   max_steps: {ist: 500, pst: 500, pss: 1000, sac: 500}  # episode cap per method (the authors' code);
                          # one integer sets all four. A run's budget is episodes x its cap env steps
