@@ -251,8 +251,14 @@ def test_ray_resumes_every_shard_after_ctrl_c(unbroken, tmp_path, one_thread):
         stored.append((i, load_torch(path)))
         os.kill(os.getpid(), signal.SIGINT)  # as a terminal's Ctrl-C: the default handler must still raise
 
-    with pytest.raises(KeyboardInterrupt):
-        run_shards(jobs, RAY1, on_checkpoint=ctrl_c)
+    # Python's own Ctrl-C handler, as in a terminal: a process started in the background by a
+    # non-interactive shell inherits SIGINT ignored, and Python then leaves it so
+    before = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            run_shards(jobs, RAY1, on_checkpoint=ctrl_c)
+    finally:
+        signal.signal(signal.SIGINT, before)
     assert len(stored) == 1
     i, ck = stored[0]
     assert jobs[i].checkpoint.exists()
