@@ -102,6 +102,7 @@ stages:
     cmd: python stages/transfer.py ${item.method}
     deps:
       - stages/transfer.py
+      - ist/runs.py
       - ist/transfer.py
       - ist/executor.py
       - ist/sac

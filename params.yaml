@@ -80,17 +80,30 @@ transfer:          # Sec. 5-6: IST, PST, PSS and SAC on the target envs (Table 1
   checkpoint_every: 5000
   shards: 1              # populations each method's levels x seeds are split into (contiguous, as even as possible;
                          # at most one a run). Tracked: members trained apart round differently. README, "Running on a cluster"
+  threads: 2             # torch threads every shard trains with, on either executor (tracked: float sums round
+                         # differently with the thread count). 2 keeps the default local run (one shard, shards run one
+                         # after another) on both cores of a 2-core CPU; 1 is for shards side by side (Ray, or two study
+                         # units at once): 2 shards x 1 thread ran 1.12x one shard x 2 threads without AMX, 0.99x with it
   gifs: true             # Fig. 8: GIF and frame strip of the final IST policy per level
 
-executor:          # where the transfer shards run. Not a stage param: it changes no result (same threads, same machine kind)
+executor:          # where the transfer shards run. Not a stage param: it changes no result (threads: transfer.threads)
   kind: local            # local: one shard after another in the stage's process | ray: each shard a Ray task
   address: null          # ray only. null: start a fresh local Ray on this machine | auto: join the cluster started
                          # here by `ray start` | HOST:PORT: join that cluster's head
-  num_cpus: auto         # torch threads (and Ray CPUs) per shard. auto: local keeps torch's default (all cores, or
-                         # OMP_NUM_THREADS); ray gives each task the cluster's CPUs / shards (at least 1, at most a node's)
+  num_cpus: auto         # ray only: CPUs Ray reserves for each shard's task (auto: transfer.threads). It never changes
+                         # the threads a shard trains with, so it never changes a result
   object_store_memory: null  # bytes, for a local Ray only (null: Ray's default, 30 % of RAM); at least 78643200
   retries: 2             # ray: times a shard whose task was lost (a node died) is resubmitted, from its last checkpoint
   checkpoint_seconds: 60 # ray: the least seconds between two checkpoints a task sends back (0: every one written)
+
+study:             # the study (stages/study_unit.py, study/dvc.yaml): Table 1 with seeds and intervals. No default stage
+                   # tracks it; a unit trains as transfer would at the params above with these keys in place
+  seeds: [0, 1, 2]       # every unit's seeds (transfer.seeds)
+  episodes: 150          # training episodes a run (transfer.episodes)
+  arm_alpha: 0.5         # the temperature arm: the authors' fixed transfer.alpha, on arm_families
+  arm_families: [hch]
+  threads: 1             # torch threads a unit trains with (transfer.threads): two units side by side fill a 2-core
+                         # CPU; each unit trains its levels one after another (transfer.shards = its levels)
 
 envs:              # Table 1 levels: the geometry of each target family
   hch: {levels: [{d: 2.2, h: 0.3}, {d: 3.2, h: 0.3}, {d: 3.2, h: 0.35}]}   # finish line d, hurdle height h (m)

@@ -51,7 +51,7 @@ def run_population(seeds: list[int], steps: int, learning_starts: int, compile: 
     results = train_population(envs, agent, steps)
     for env in envs:
         env.close()
-    return [_row(s, r, dtype, len(seeds)) for s, r in zip(seeds, results)]
+    return [_row(s, r, dtype, len(seeds)) for s, r in zip(seeds, results, strict=True)]
 
 
 def main() -> None:

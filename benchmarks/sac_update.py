@@ -134,9 +134,9 @@ class BaselineSAC:
         self.a_optimizer.step()
         self.alpha = self.log_alpha.exp().item()
 
-        for param, target_param in zip(self.qf1.parameters(), self.qf1_target.parameters()):
+        for param, target_param in zip(self.qf1.parameters(), self.qf1_target.parameters(), strict=True):
             target_param.data.copy_(self.tau * param.data + (1 - self.tau) * target_param.data)
-        for param, target_param in zip(self.qf2.parameters(), self.qf2_target.parameters()):
+        for param, target_param in zip(self.qf2.parameters(), self.qf2_target.parameters(), strict=True):
             target_param.data.copy_(self.tau * param.data + (1 - self.tau) * target_param.data)
 
 

@@ -64,7 +64,7 @@ def main() -> None:
             runs = transfer.run_population(method, plan, tp, inputs=inputs, skills_dir="data/skills",
                                            diayn_dir="data/diayn", device="cpu", compile=params["compile"])
             seconds = time.perf_counter() - t
-            for (fam, g, _), r in zip(plan, runs):
+            for (fam, g, _), r in zip(plan, runs, strict=True):
                 rows.append({"method": method, "skill_obs": mode, "level": level_name(fam, g),
                              "max_abs_zscore": r["max_abs_zscore"], "max_abs_skill_action": r["max_abs_skill_action"],
                              "success_rate": r["success_rate"], "seconds": seconds})

@@ -52,14 +52,14 @@ def main() -> None:
                                        diayn_dir="data/diayn", device="cpu", compile=params["compile"])
         seconds = time.perf_counter() - t
         rows = [{"level": level_name(f, g), "seed": s, "success_rate": r["success_rate"],
-                 "mean_return": r["mean_return"]} for (f, g, s), r in zip(plan, runs)]
+                 "mean_return": r["mean_return"]} for (f, g, s), r in zip(plan, runs, strict=True)]
         out["by_dtype"][dtype] = {"seconds": seconds, "updates_per_s": runs[0]["updates_per_s"], "runs": rows,
                                   "mean_success_rate": float(np.mean([r["success_rate"] for r in rows])),
                                   "mean_return": float(np.mean([r["mean_return"] for r in rows]))}
     if len(args.dtypes) == 2:
         a, b = (out["by_dtype"][d]["runs"] for d in args.dtypes)
         for key in ("mean_return", "success_rate"):
-            diff = np.array([y[key] - x[key] for x, y in zip(a, b)])  # paired by level and seed
+            diff = np.array([y[key] - x[key] for x, y in zip(a, b, strict=True)])  # paired by level and seed
             se = float(diff.std(ddof=1) / np.sqrt(len(diff))) if len(diff) > 1 else float("nan")
             out[f"{key}_difference"] = {"mean": float(diff.mean()), "standard_error": se,
                                         "within_seed_noise": bool(abs(diff.mean()) <= 2 * se)}

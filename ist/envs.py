@@ -72,7 +72,7 @@ import xml.etree.ElementTree as ET
 from typing import Any
 
 from ist import source  # first: it sets up MUJOCO_GL before mujoco is imported
-from ist.source import HC_MAX_STEPS, SOURCE_OBS_DIM
+from ist.source import SOURCE_OBS_DIM
 
 import gymnasium  # noqa: E402
 import mujoco  # noqa: E402

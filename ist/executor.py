@@ -7,7 +7,7 @@ back in plan order. ``params.yaml``'s ``executor`` group picks where the shards 
 
 * ``kind: local``: one after another in the stage's process, each writing its own checkpoint
   file through ``ist.sac``'s loop (the stage before shards were, with one shard).
-* ``kind: ray``: each shard is one Ray task (``num_cpus`` CPUs, as many torch threads), on a
+* ``kind: ray``: each shard is one Ray task (``num_cpus`` CPUs reserved), on a
   fresh local Ray (``address: null``) or a running cluster (``auto``, ``HOST:PORT``). Nodes share
   no filesystem: the skill networks travel to the tasks as bytes (:func:`pack_dirs`), and the
   task, a Ray generator, trains in a thread while it watches its local checkpoint file and yields
@@ -22,8 +22,9 @@ back in plan order. ``params.yaml``'s ``executor`` group picks where the shards 
 Either way one function trains a shard (:func:`run_shard`) and its rows are plain data: the
 trained member is returned as ``policy`` (:func:`ist.transfer.policy_state`: the actor's state
 dict and sizes) instead of the agent object, so local and Ray results have one structure and
-the stage one code path. A shard gives the same episodes on either executor with the same
-threads on the same kind of machine (tested).
+the stage one code path. :func:`run_shard` sets torch's threads to ``transfer.threads`` (a
+tracked param) for the shard, wherever it runs, so a shard gives the same episodes on either
+executor on the same kind of machine, under any ``executor`` settings (tested at the defaults).
 """
 
 from __future__ import annotations
@@ -134,13 +135,15 @@ def run_shard(job: ShardJob, *, dirs: dict[str, str] | None = None, checkpoint_p
               progress: str | None = None) -> list[dict[str, Any]]:
     """Train one shard (``dirs`` replaces ``job.dirs``: a task's copies) and return its rows as plain data.
 
+    The shard trains with ``job.tp["threads"]`` torch threads (``transfer.threads``), restored after.
     Each row is run_population's, with ``policy`` (:func:`ist.transfer.policy_state`) in place of
     the ``agent`` object.
     """
     from ist import transfer
 
-    rows = transfer.run_population(job.method, job.runs, job.tp, **(job.dirs if dirs is None else dirs),
-                                   **job.kwargs, checkpoint_path=checkpoint_path, progress=progress)
+    with torch_threads(job.tp["threads"]):
+        rows = transfer.run_population(job.method, job.runs, job.tp, **(job.dirs if dirs is None else dirs),
+                                       **job.kwargs, checkpoint_path=checkpoint_path, progress=progress)
     out = []
     for row in rows:
         row = dict(row)
@@ -161,23 +164,19 @@ def run_shards(jobs: Sequence[ShardJob], executor: ExecutorConfig | dict | None 
     if not jobs:
         return []
     if cfg.kind == "local":
-        return _run_local(jobs, cfg)
+        return _run_local(jobs)
     return _run_ray(jobs, cfg, on_checkpoint, log)
 
 
-def _run_local(jobs: Sequence[ShardJob], cfg: ExecutorConfig) -> list[list[dict[str, Any]]]:
-    with torch_threads(None if cfg.num_cpus == "auto" else cfg.num_cpus):
-        return [run_shard(job, checkpoint_path=job.checkpoint, progress=job.label or None) for job in jobs]
+def _run_local(jobs: Sequence[ShardJob]) -> list[list[dict[str, Any]]]:
+    return [run_shard(job, checkpoint_path=job.checkpoint, progress=job.label or None) for job in jobs]
 
 
 @contextmanager
-def torch_threads(n: int | None) -> Iterator[None]:
-    """torch's intra-op threads set to ``n`` in this thread for the block (None: left as they are)."""
+def torch_threads(n: int) -> Iterator[None]:
+    """torch's intra-op threads set to ``n`` for the block, then restored."""
     import torch
 
-    if n is None:
-        yield
-        return
     before = torch.get_num_threads()
     torch.set_num_threads(int(n))
     try:
@@ -259,13 +258,13 @@ class _FileWatcher:
         return data
 
 
-def _shard_task(job: ShardJob, files: dict[str, dict[str, bytes]], checkpoint: bytes | None, threads: int,
+def _shard_task(job: ShardJob, files: dict[str, dict[str, bytes]], checkpoint: bytes | None,
                 checkpoint_seconds: float, digest: str) -> Iterator[tuple[str, Any]]:
     """The body of a shard's Ray task: yields ``("started", "host pid N")``, then ``("checkpoint", bytes)`` as
     they are written, then ``("result", rows)``.
 
-    Training runs in a thread (a generator cannot yield from inside run_population) with
-    ``threads`` torch threads set in that thread; this one polls the local checkpoint file.
+    Training runs in a thread (a generator cannot yield from inside run_population; run_shard sets
+    its torch threads); this one polls the local checkpoint file.
     """
     import socket
 
@@ -282,8 +281,7 @@ def _shard_task(job: ShardJob, files: dict[str, dict[str, bytes]], checkpoint: b
 
         def train() -> None:
             try:
-                with torch_threads(threads):
-                    box["rows"] = run_shard(job, dirs=dirs, checkpoint_path=ckpt)
+                box["rows"] = run_shard(job, dirs=dirs, checkpoint_path=ckpt)
             except BaseException as e:  # noqa: BLE001 - handed to the task's thread, which raises it
                 box["error"] = e
 
@@ -339,21 +337,21 @@ def ray_session(cfg: ExecutorConfig) -> Iterator[Any]:
         ray.shutdown()
 
 
-def task_cpus(cfg: ExecutorConfig, n_jobs: int, resources: dict, node_cpus: Sequence[float]) -> int:
-    """CPUs (and torch threads) a task: ``num_cpus``, or for ``auto`` the cluster's CPUs over the shards,
-    at least 1 and at most the largest node's."""
-    if cfg.num_cpus != "auto":
-        return int(cfg.num_cpus)
-    largest = int(max(node_cpus, default=1)) or 1
-    return max(1, min(largest, int(resources.get("CPU", 1) // max(n_jobs, 1))))
+def task_cpus(cfg: ExecutorConfig, threads: int) -> int:
+    """CPUs Ray reserves for a task: ``num_cpus``, or for ``auto`` the shard's torch threads (``transfer.threads``)."""
+    return int(threads if cfg.num_cpus == "auto" else cfg.num_cpus)
 
 
 def _run_ray(jobs: Sequence[ShardJob], cfg: ExecutorConfig, on_checkpoint, log) -> list[list[dict[str, Any]]]:
     from ist.io import atomic_path
 
     with ray_session(cfg) as ray:
-        cpus = task_cpus(cfg, len(jobs), ray.cluster_resources(),
-                         [n["Resources"].get("CPU", 0) for n in ray.nodes() if n.get("Alive")])
+        cpus = task_cpus(cfg, jobs[0].tp["threads"])
+        largest = max((node["Resources"].get("CPU", 0) for node in ray.nodes() if node.get("Alive")), default=0)
+        if cpus > largest:  # Ray would wait for such a node forever
+            raise ParamError(f"each shard's Ray task needs {cpus} CPUs (executor.num_cpus: {cfg.num_cpus}, "
+                             f"transfer.threads: {jobs[0].tp['threads']}), but the largest node has {largest:g}: "
+                             "lower transfer.threads or set executor.num_cpus")
         task = ray.remote(_shard_task).options(num_cpus=cpus, max_retries=0)
         digest = package_digest()
         packed: dict[tuple, Any] = {}  # one object a distinct set of directories, shared by the shards
@@ -369,10 +367,9 @@ def _run_ray(jobs: Sequence[ShardJob], cfg: ExecutorConfig, on_checkpoint, log) 
                 packed[key] = ray.put(pack_dirs(job.dirs))
             ck = job.checkpoint.read_bytes() if job.checkpoint is not None and job.checkpoint.exists() else None
             attempts[i] += 1
-            log(f"{job.label or job.method}: shard {i + 1}/{n} on Ray ({cpus} CPU), "
+            log(f"{job.label or job.method}: shard {i + 1}/{n} on Ray ({cpus} CPU, {job.tp['threads']} torch threads), "
                 + (f"resuming from its checkpoint ({len(ck) / 1e6:.1f} MB)" if ck else "from the start"))
-            running[task.remote(replace(job, checkpoint=None), packed[key], ck, cpus, cfg.checkpoint_seconds,
-                                digest)] = i
+            running[task.remote(replace(job, checkpoint=None), packed[key], ck, cfg.checkpoint_seconds, digest)] = i
 
         try:
             for i in range(n):

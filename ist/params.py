@@ -162,6 +162,12 @@ EXECUTOR_KINDS = ("local", "ray")
 RAY_MIN_OBJECT_STORE = 75 * 1024 * 1024  # Ray refuses a smaller object store (ray_constants)
 
 
+def _families(key: str, v: Any) -> list[str]:
+    if not isinstance(v, list) or not v or any(f not in FAMILIES for f in v) or len(set(v)) != len(v):
+        raise ParamError(f"{key} must be a non-empty list of distinct families from {', '.join(FAMILIES)}, got {v!r}")
+    return v
+
+
 def _ray_address(key: str, v: Any) -> str | None:
     """null (a fresh local Ray), ``auto`` (the cluster ``ray start`` made on this machine) or ``HOST:PORT``."""
     if v is None or v == "auto":
@@ -177,7 +183,7 @@ def _num_cpus(key: str, v: Any) -> int | str:
     if v == "auto":
         return v
     if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-        raise ParamError(f"{key} must be 'auto' or an integer >= 1 (torch threads and Ray CPUs a shard), got {v!r}")
+        raise ParamError(f"{key} must be 'auto' or an integer >= 1 (the CPUs Ray reserves for a shard), got {v!r}")
     return v
 
 
@@ -259,6 +265,7 @@ SCHEMA: dict[str, Any] = {
         "input_clip": _input_clip,
         "checkpoint_every": _int(1),
         "shards": _int(1),  # at most the runs of a method: _check_across
+        "threads": _int(1),  # torch threads a shard trains with (ist.executor.run_shard), on either executor
         "gifs": _bool,
     },
     "executor": {  # where the transfer shards run (ist.executor); not a stage param: it changes no result
@@ -268,6 +275,13 @@ SCHEMA: dict[str, Any] = {
         "object_store_memory": _object_store_memory,
         "retries": _int(0),
         "checkpoint_seconds": _float(0),
+    },
+    "study": {  # the study's units (ist.study.plan, stages/study_unit.py); no stage of dvc.yaml tracks it
+        "seeds": _seeds,
+        "episodes": _int(1),
+        "arm_alpha": _float(0, lo_open=True),
+        "arm_families": _families,
+        "threads": _int(1),
     },
     "envs": None,  # checked by _check_envs against ist.envs.validate_geometry
 }

@@ -76,7 +76,7 @@ def plot_pca_spectrum(shares: Sequence[float], path: str | Path, n_components: i
         x = k + (i - (len(series) - 1) / 2) * width
         bars = ax.bar(x, 100 * sh, width=width, color=color, label=f"share, {label}")
         ax.plot(k, 100 * np.cumsum(sh), "o-", color=color, alpha=0.6, label=f"cumulative, {label}")
-        for b, v in zip(bars, sh):
+        for b, v in zip(bars, sh, strict=True):
             ax.annotate(f"{100 * v:.1f}", (b.get_x() + b.get_width() / 2, b.get_height()), ha="center", va="bottom",
                         fontsize=7)
     if n_components:
@@ -136,7 +136,7 @@ def plot_transfer(curves: dict[str, dict[str, list[np.ndarray]]], levels: Sequen
                   title: str, window: int = 10) -> Path:
     """Fig. 7: smoothed return per episode of each method on each level; band = min..max over seeds."""
     fig, axes = plt.subplots(1, len(levels), figsize=(5 * len(levels), 3.6), squeeze=False)
-    for ax, level in zip(axes[0], levels):
+    for ax, level in zip(axes[0], levels, strict=True):
         for method, per_level in curves.items():
             runs = [smooth(r, window) for r in per_level.get(level, []) if len(r)]
             if not runs:

@@ -340,7 +340,7 @@ def run_population(method: str, runs: Sequence[tuple[str, dict, int]], tp: dict,
                                checkpoint_every=tp["checkpoint_every"], episode_info_keys=("success",),
                                progress=progress, stop=lambda eps: len(eps) >= episodes, before_step=before_step)
     out = []
-    for i, (member_seed, env, result) in enumerate(zip(seeds, envs_, results)):
+    for i, (member_seed, env, result) in enumerate(zip(seeds, envs_, results, strict=True)):
         member = agent.member(i)
         log = result.episodes[:episodes]
         wrapped = isinstance(env, SkillActionWrapper)

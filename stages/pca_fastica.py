@@ -34,7 +34,7 @@ def main() -> None:
     metrics = {"n_components": k, "variance_kept": ica.variance_kept(spectrum["shares"], k),
                "variance_kept_means": ica.variance_kept(means["shares"], k),
                "reconstruction_error": ica.reconstruction_error(A, res), "n_iter": res.n_iter}
-    for i, (ev, share, mean_share) in enumerate(zip(spectrum["eigenvalues"], spectrum["shares"], means["shares"]), 1):
+    for i, (ev, share, mean_share) in enumerate(zip(spectrum["eigenvalues"], spectrum["shares"], means["shares"], strict=True), 1):
         metrics[f"eigenvalue_{i}"] = float(ev)
         metrics[f"share_{i}"] = float(share)
         metrics[f"mean_share_{i}"] = float(mean_share)

@@ -44,8 +44,8 @@ def main(root: str | Path = "study/runs", out: str | Path = "reports/study", par
             for fam in fams:
                 fam_levels = [lv for lv in levels if lv.family == fam]
                 ret_png, succ_png = study.figure_files(alpha, fam)
-                study.plot_returns(runs, fam_levels, fig / ret_png, alpha=alpha)
-                study.plot_success(runs, fam_levels, fig / succ_png, alpha=alpha)
+                study.plot_curves(runs, fam_levels, fig / ret_png, kind="return", alpha=alpha)
+                study.plot_curves(runs, fam_levels, fig / succ_png, kind="success", alpha=alpha)
         notes = (study.render_ist_frames(runs, params, fig, skills_dir=skills_dir, collect_npz=collect_npz)
                  if frames else ["Fig. 8 frames: not drawn (--no-frames)"])
     present = len({(r.alpha, r.method, r.level, r.seed) for r in runs})

@@ -90,8 +90,8 @@ def draw(params: dict, runs: list[dict], levels: list[tuple], labels: dict, fig:
             env = transfer.make_method_env("ist", fam, geom, tp["max_steps"]["ist"], inputs=inputs,
                                            skills_dir="data/skills", skill_obs=tp["skill_obs"],
                                            render_mode="rgb_array", width=320, height=240)
-            frames = render_frames(env, policy=lambda o: agent.act(o, deterministic=True), steps=tp["max_steps"]["ist"],
-                                   every=4)
+            frames = render_frames(env, policy=lambda o, a=agent: a.act(o, deterministic=True),
+                                   steps=tp["max_steps"]["ist"], every=4)
             save_gif(frames, fig / f"ist_{lvl}.gif", fps=5)
             save_strip(frames, fig / f"ist_{lvl}.png", n=6)
 

@@ -108,9 +108,9 @@ def test_compiled_diayn_step_matches_eager_and_a_plain_reference():
         for key in ("q_loss", "actor_loss"):
             assert torch.allclose(e[key], r[key], rtol=1e-4, atol=1e-5), key
             assert torch.allclose(c[key], r[key], rtol=1e-4, atol=1e-5), key
-    for pe, pc, pr in zip(eager.disc.parameters(), compiled.disc.parameters(), ref_disc.parameters()):
+    for pe, pc, pr in zip(eager.disc.parameters(), compiled.disc.parameters(), ref_disc.parameters(), strict=True):
         assert torch.allclose(pe, pr, atol=1e-5) and torch.allclose(pc, pr, atol=1e-5)
-    for pe, pc, pr in zip(eager.actor.parameters(), compiled.actor.parameters(), ref.actor.parameters()):
+    for pe, pc, pr in zip(eager.actor.parameters(), compiled.actor.parameters(), ref.actor.parameters(), strict=True):
         assert torch.allclose(pe, pr, atol=1e-5) and torch.allclose(pc, pr, atol=1e-5)
 
 
@@ -146,7 +146,7 @@ def test_interrupted_diayn_resumes_to_the_same_skills(tmp_path):
     resumed, result = train_diayn(pre, seed=3, device="cpu", compile=False, checkpoint_path=ckpt, progress=False)
     assert result.steps == 600 and len(result.episodes) == 6
     for a, b in zip(list(whole.actor.parameters()) + list(whole.disc.parameters()),
-                    list(resumed.actor.parameters()) + list(resumed.disc.parameters())):
+                    list(resumed.actor.parameters()) + list(resumed.disc.parameters()), strict=True):
         assert torch.equal(a, b)
     assert torch.equal(whole.accuracy, resumed.accuracy)
 

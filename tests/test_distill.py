@@ -143,13 +143,13 @@ def test_train_distill_deterministic_and_validated():
     net1, log1, m1 = distill.train_distill(S, mu, sigma, **kw)
     net2, log2, m2 = distill.train_distill(S, mu, sigma, **kw)
     assert log1 == log2 and m1 == m2
-    for a, b in zip(net1.state_dict().values(), net2.state_dict().values()):
+    for a, b in zip(net1.state_dict().values(), net2.state_dict().values(), strict=True):
         torch.testing.assert_close(a, b, rtol=0, atol=0)
     # keep_best=False returns the last epoch's network, keep_best=True the best validation epoch's
     net_last, _, m_last = distill.train_distill(S, mu, sigma, **kw, keep_best=False)
     assert m_last["best_epoch"] == kw["epochs"]
     best_epoch = min(log1, key=lambda row: row["val_kl"])["epoch"]
-    same = all(torch.equal(a, b) for a, b in zip(net1.state_dict().values(), net_last.state_dict().values()))
+    same = all(torch.equal(a, b) for a, b in zip(net1.state_dict().values(), net_last.state_dict().values(), strict=True))
     assert same == (best_epoch == kw["epochs"])
     _, log3, _ = distill.train_distill(S, mu, sigma, **{**kw, "seed": 4})
     assert log3 != log1

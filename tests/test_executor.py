@@ -1,7 +1,7 @@
 """ist.executor: shards of a method's runs, run here or on Ray, give the same outputs; Ray runs resume.
 
 The Ray tests share one local Ray (2 CPUs, a 100 MB object store), started once for the module.
-Every run is tiny (eager SAC, 32-unit layers, episodes of 30-50 steps, one torch thread).
+Every run is tiny (eager SAC, 32-unit layers, episodes of 30-50 steps, one torch thread unless a test says).
 """
 
 import copy
@@ -25,11 +25,11 @@ PARAMS = yaml.safe_load((ROOT / "params.yaml").read_text())
 TP = {"env": "hch", "seeds": [0], "episodes": 3, "eval_episodes": 1, "max_steps": 30, "hidden_sizes": [32, 32],
       "lr": 1e-3, "gamma": 0.99, "tau": 0.02, "batch_size": 16, "buffer_size": 400, "learning_starts": 20,
       "alpha": "auto", "checkpoint_every": 1000, "dtype": "float32", "skill_obs": "terrain", "input_clip": 5.0,
-      "shards": 2}
+      "shards": 2, "threads": 1}
 LEVELS = [("hch", {"d": 2.2, "h": 0.3}), ("hch", {"d": 3.2, "h": 0.3}), ("hch", {"d": 3.2, "h": 0.35})]
 PLAN = [(f, g, 0) for f, g in LEVELS]
-LOCAL1 = ExecutorConfig(kind="local", num_cpus=1)
-RAY1 = ExecutorConfig(kind="ray", num_cpus=1, checkpoint_seconds=0)
+LOCAL1 = ExecutorConfig(kind="local")
+RAY1 = ExecutorConfig(kind="ray", checkpoint_seconds=0)
 
 
 @pytest.fixture(scope="module")
@@ -69,7 +69,7 @@ def test_split_is_contiguous_and_as_even_as_possible():
         split([1, 2, 3], 4)
 
 
-def test_one_shard_is_todays_population_and_two_shards_its_runs_in_plan_order(one_thread):
+def test_one_shard_is_todays_population_and_two_shards_its_runs_in_plan_order(one_thread):  # TP: 1 thread
     from ist.transfer import policy_state, run_population
 
     whole = run_population("sac", PLAN, TP, device="cpu", compile=False)
@@ -79,7 +79,7 @@ def test_one_shard_is_todays_population_and_two_shards_its_runs_in_plan_order(on
     assert len(one) == 1 and _episodes(one[0]) == _episodes(whole)  # shards=1: the stage as it was
     two = run_shards(_jobs(TP), LOCAL1)
     assert [len(s) for s in two] == [2, 1]
-    for part, runs in zip(two, split(PLAN, 2)):  # each shard is the population of its own runs
+    for part, runs in zip(two, split(PLAN, 2), strict=True):  # each shard is the population of its own runs
         alone = run_population("sac", runs, TP, device="cpu", compile=False)
         assert [r["episodes"] for r in part] == [r["episodes"] for r in alone]
         assert all(r["members"] == len(runs) for r in part)
@@ -107,6 +107,10 @@ def _with(**groups) -> dict:
     ("executor", {"checkpoint_seconds": "often"}, r"^executor\.checkpoint_seconds must be a finite number"),
     ("executor", {"nodes": 3}, r"^executor\.nodes is not a known key; allowed under executor: kind, address"),
     ("transfer", {"shards": 0}, r"^transfer\.shards must be an integer >= 1, got 0$"),
+    ("transfer", {"threads": 0}, r"^transfer\.threads must be an integer >= 1, got 0$"),
+    ("transfer", {"threads": 1.5}, r"^transfer\.threads must be an integer >= 1, got 1\.5$"),
+    ("transfer", {"threads": "auto"}, r"^transfer\.threads must be an integer >= 1, got 'auto'$"),
+    ("transfer", {"threads": True}, r"^transfer\.threads must be an integer >= 1, got True$"),
     ("transfer", {"shards": 4}, r"^transfer\.shards must be an integer in \[1, 3\] \(transfer\.env=hch: 3 levels x "
                                 r"1 seeds = 3 runs a method, at least one run a shard\), got 4$"),
 ])
@@ -118,7 +122,7 @@ def test_bad_executor_and_shards_params_name_the_key(group, values, message):
 
 def test_executor_params_defaults_and_good_values():
     p = validate(PARAMS)
-    assert p["transfer"]["shards"] == 1
+    assert p["transfer"]["shards"] == 1 and p["transfer"]["threads"] == 2
     assert p["executor"] == {"kind": "local", "address": None, "num_cpus": "auto", "object_store_memory": None,
                              "retries": 2, "checkpoint_seconds": 60.0}
     for address in ("auto", "10.0.0.1:6379", "head-node:6379"):
@@ -136,14 +140,21 @@ def test_executor_is_not_a_stage_param_but_its_module_is_a_transfer_dep():
     assert "ist/executor.py" in stages["transfer"]["deps"]
 
 
-def test_task_cpus_auto_shares_the_cluster_between_the_shards():
-    auto = ExecutorConfig(kind="ray")
-    assert executor.task_cpus(auto, 2, {"CPU": 2.0}, [2.0]) == 1
-    assert executor.task_cpus(auto, 1, {"CPU": 2.0}, [2.0]) == 2
-    assert executor.task_cpus(auto, 8, {"CPU": 64.0}, [16.0] * 4) == 8
-    assert executor.task_cpus(auto, 2, {"CPU": 64.0}, [16.0] * 4) == 16  # never more than a node has
-    assert executor.task_cpus(auto, 27, {"CPU": 2.0}, [2.0]) == 1
-    assert executor.task_cpus(ExecutorConfig(kind="ray", num_cpus=3), 27, {"CPU": 2.0}, [2.0]) == 3
+def test_task_cpus_auto_reserves_the_shards_threads():
+    assert executor.task_cpus(ExecutorConfig(kind="ray"), 2) == 2
+    assert executor.task_cpus(ExecutorConfig(kind="ray"), 1) == 1
+    assert executor.task_cpus(ExecutorConfig(kind="ray", num_cpus=3), 1) == 3  # a reservation, never the threads
+
+
+def test_run_shard_trains_with_transfer_threads_whatever_the_caller_set(monkeypatch):
+    from ist import transfer
+
+    seen = []
+    monkeypatch.setattr(transfer, "run_population", lambda *a, **kw: seen.append(torch.get_num_threads()) or [])
+    before = torch.get_num_threads()
+    for threads in (1, 2):
+        executor.run_shard(ShardJob("sac", PLAN[:1], {**TP, "threads": threads}))
+    assert seen == [1, 2] and torch.get_num_threads() == before
 
 
 def test_pack_and_unpack_dirs_round_trip(tmp_path):
@@ -172,8 +183,9 @@ def _save_tiny_diayn(path: Path, n_skills: int = 4) -> None:
                                     "obs_dim": 17 + n_skills, "act_dim": 6})
 
 
-def _stage(tmp_path: Path, monkeypatch, method: str, executor_params: dict) -> Path:
-    """Run stages/transfer.py's main for ``method`` in a tiny project at ``tmp_path``; returns its output dir."""
+def _stage(tmp_path: Path, monkeypatch, method: str, executor_params: dict, transfer_params: dict) -> Path:
+    """Run stages/transfer.py's main for ``method`` in a tiny project at ``tmp_path`` (params.yaml's executor group
+    and transfer.threads, unless given); returns its output dir."""
     if not (tmp_path / "dvc.yaml").exists():
         for name in ("ist", "stages"):
             (tmp_path / name).symlink_to(ROOT / name)
@@ -183,7 +195,8 @@ def _stage(tmp_path: Path, monkeypatch, method: str, executor_params: dict) -> P
         np.savez(tmp_path / "data" / "collect" / "data.npz", states=np.random.default_rng(0).normal(0, 0.3, (64, 17)))
     params = copy.deepcopy(PARAMS)
     params.update(compile=False, device="cpu")
-    params["transfer"].update({k: v for k, v in TP.items() if k in params["transfer"]}, methods=[method])
+    params["transfer"].update({k: v for k, v in TP.items() if k in params["transfer"] and k != "threads"},
+                              methods=[method], **transfer_params)
     params["executor"].update(executor_params)
     (tmp_path / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
     monkeypatch.chdir(tmp_path)
@@ -213,11 +226,13 @@ def _drop_timing(d):
     return [_drop_timing(v) for v in d] if isinstance(d, list) else d
 
 
-@pytest.mark.parametrize("method", ["sac", "pst"])
-def test_the_stage_writes_the_same_files_on_ray_as_locally(method, ray_cluster, tmp_path, monkeypatch, one_thread):
-    """Two shards, each a Ray task with one CPU: episodes.tsv, eval.tsv, policy.pt equal byte for byte."""
-    local = _files(_stage(tmp_path, monkeypatch, method, {"kind": "local", "num_cpus": 1}))
-    on_ray = _files(_stage(tmp_path, monkeypatch, method, {"kind": "ray", "num_cpus": 1}))
+@pytest.mark.parametrize("method,threads", [("sac", None), ("pst", None), ("pst", 1)])
+def test_the_stage_writes_the_same_files_on_ray_as_locally(method, threads, ray_cluster, tmp_path, monkeypatch):
+    """Two shards, at the default executor params and ``transfer.threads`` (2; and 1): the local shards run in
+    this process one after another, the Ray shards as tasks. episodes.tsv, eval.tsv, policy.pt equal byte for byte."""
+    tp = {} if threads is None else {"threads": threads}
+    local = _files(_stage(tmp_path, monkeypatch, method, {"kind": "local"}, tp))
+    on_ray = _files(_stage(tmp_path, monkeypatch, method, {"kind": "ray"}, tp))
     assert sorted(local) == sorted(on_ray) and len(local) == 3 * 4 + 1
     for name in local:
         assert local[name] == on_ray[name], name
@@ -285,7 +300,7 @@ def test_ray_resubmits_a_lost_shard_from_its_last_checkpoint(unbroken, tmp_path,
 
     resumed = run_shards(jobs, RAY1, on_checkpoint=kill_worker, log=log.append)
     assert killed and any(f"shard {killed[0] + 1}/2 was lost" in line for line in log), log
-    assert any(f"shard {killed[0] + 1}/2 on Ray (1 CPU), resuming from its checkpoint" in line for line in log), log
+    assert any(f"shard {killed[0] + 1}/2 on Ray (1 CPU, 1 torch threads), resuming from its checkpoint" in line for line in log), log
     assert [_episodes(s) for s in resumed] == unbroken
 
 
@@ -310,8 +325,14 @@ def test_ray_executor_without_ray_is_a_param_error(monkeypatch):
         run_shards(_jobs(TP), ExecutorConfig(kind="ray"))
 
 
-def test_local_executor_sets_and_restores_the_threads():
+def test_torch_threads_sets_and_restores_the_threads():
     n = torch.get_num_threads()
     with executor.torch_threads(1):
         assert torch.get_num_threads() == 1
     assert torch.get_num_threads() == n
+
+
+def test_ray_refuses_more_threads_than_a_node_has(ray_cluster):
+    with pytest.raises(ParamError, match=r"needs 3 CPUs \(executor\.num_cpus: auto, transfer\.threads: 3\), but the "
+                                         r"largest node has 2: lower transfer\.threads"):
+        run_shards(_jobs({**TP, "threads": 3}), RAY1)

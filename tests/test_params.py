@@ -15,7 +15,7 @@ PARAMS = yaml.safe_load((ROOT / "params.yaml").read_text())
 def _with(path: str, value, *more):
     """PARAMS with ``path`` set to ``value`` (and further path, value pairs)."""
     p = copy.deepcopy(PARAMS)
-    pairs = [(path, value)] + list(zip(more[::2], more[1::2]))
+    pairs = [(path, value)] + list(zip(more[::2], more[1::2], strict=True))
     for key, v in pairs:
         *parents, last = key.split(".")
         node = p

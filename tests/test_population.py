@@ -31,7 +31,7 @@ def _assert_same_learner(member: dict, solo: dict) -> None:
         for name in solo[key]:
             _close(member[key][name], solo[key][name])
     for key in ("actor_opt", "q_opt", "alpha_opt"):
-        for m, s in zip(member[key]["exp_avg"] + member[key]["exp_avg_sq"], solo[key]["exp_avg"] + solo[key]["exp_avg_sq"]):
+        for m, s in zip(member[key]["exp_avg"] + member[key]["exp_avg_sq"], solo[key]["exp_avg"] + solo[key]["exp_avg_sq"], strict=True):
             torch.testing.assert_close(m.cpu(), s.cpu(), rtol=1e-3, atol=1e-6)
         assert float(member[key]["steps"]) == float(solo[key]["steps"])
     _close(member["log_alpha"], solo["log_alpha"])

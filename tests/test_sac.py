@@ -109,14 +109,14 @@ def test_adam_matches_torch_adam():
     p1 = [torch.randn(3, 4, requires_grad=True), torch.randn(4, requires_grad=True)]
     p2 = [p.detach().clone().requires_grad_(True) for p in p1]
     ours, ref = Adam(p1, lr=1e-2), torch.optim.Adam(p2, lr=1e-2)
-    for step in range(5):
+    for _step in range(5):
         x = torch.randn(4, 3)
         loss1 = ((x @ p1[0] + p1[1]) ** 2).sum()
         ours.step(torch.autograd.grad(loss1, p1))
         ref.zero_grad()
         ((x @ p2[0] + p2[1]) ** 2).sum().backward()
         ref.step()
-    for a, b in zip(p1, p2):
+    for a, b in zip(p1, p2, strict=True):
         torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-6)
 
 
@@ -173,7 +173,7 @@ def test_same_seed_same_agent_and_global_rng_untouched():
     torch.manual_seed(123)
     a1, a2 = SAC(4, 2, SACConfig(**SMALL), seed=5), SAC(4, 2, SACConfig(**SMALL), seed=5)
     assert torch.rand(1).item() == before.item()
-    for p, q in zip(a1.actor.parameters(), a2.actor.parameters()):
+    for p, q in zip(a1.actor.parameters(), a2.actor.parameters(), strict=True):
         assert torch.equal(p, q)
     a3 = SAC(4, 2, SACConfig(**SMALL), seed=6)
     assert not torch.equal(a1.actor.mean.weight, a3.actor.mean.weight)
@@ -195,10 +195,10 @@ def test_update_changes_critics_actor_alpha_and_targets_by_tau():
     out = agent.update()
     assert set(out) >= {"q_loss", "actor_loss", "alpha_loss", "alpha", "entropy"}
     assert all(isinstance(v, torch.Tensor) and not v.requires_grad for v in out.values())
-    assert all(not torch.equal(a, p) for a, p in zip(a0, agent.actor.parameters()))
-    assert all(not torch.equal(a, p) for a, p in zip(q0, agent.qf.parameters()))
+    assert all(not torch.equal(a, p) for a, p in zip(a0, agent.actor.parameters(), strict=True))
+    assert all(not torch.equal(a, p) for a, p in zip(q0, agent.qf.parameters(), strict=True))
     assert agent.alpha != 1.0
-    for t_old, t_new, q_new in zip(t0, agent.qf_target.parameters(), agent.qf.parameters()):
+    for t_old, t_new, q_new in zip(t0, agent.qf_target.parameters(), agent.qf.parameters(), strict=True):
         torch.testing.assert_close(t_new, t_old + 0.1 * (q_new - t_old))
 
 
@@ -229,7 +229,7 @@ def test_compiled_update_equals_eager():
         for k in oe:
             torch.testing.assert_close(oc[k], oe[k], rtol=1e-4, atol=1e-5)
     for mod in ("actor", "qf", "qf_target"):
-        for pe, pc in zip(getattr(eager, mod).parameters(), getattr(compiled, mod).parameters()):
+        for pe, pc in zip(getattr(eager, mod).parameters(), getattr(compiled, mod).parameters(), strict=True):
             torch.testing.assert_close(pc, pe, rtol=1e-4, atol=1e-5)
     torch.testing.assert_close(compiled.log_alpha, eager.log_alpha)
 
@@ -396,14 +396,14 @@ def test_interrupted_and_resumed_run_equals_unbroken_run(tmp_path):
     assert ra.steps == rb.steps == 800 and ra.updates == rb.updates == 650
     assert ca.n.item() == cb.n.item() == 650
     for mod in ("actor", "qf", "qf_target"):
-        for pa, pb in zip(getattr(a, mod).parameters(), getattr(b, mod).parameters()):
+        for pa, pb in zip(getattr(a, mod).parameters(), getattr(b, mod).parameters(), strict=True):
             assert torch.equal(pa, pb)
     assert torch.equal(a.log_alpha, b.log_alpha)
     assert ra.episodes == rb.episodes
     # a finished checkpoint returns at once, with the stored episodes
     c, _, rc = _resume_run(tmp_path, "unbroken.pt")
     assert rc.steps == 800 and rc.episodes == ra.episodes and rc.seconds == 0.0
-    for pa, pc in zip(a.actor.parameters(), c.actor.parameters()):
+    for pa, pc in zip(a.actor.parameters(), c.actor.parameters(), strict=True):
         assert torch.equal(pa, pc)
     ck = load_torch(tmp_path / "unbroken.pt")  # weights_only=True loads it
     assert ck["members"][0]["step"] == 800 and len(ck["members"][0]["episodes"]) == 8

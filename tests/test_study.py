@@ -12,7 +12,7 @@ import pandas as pd
 import pytest
 
 from ist import study
-from ist.io import read_json, read_tsv, write_json, write_tsv
+from ist.io import read_json, write_json, write_tsv
 from ist.params import level_name, load
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -32,7 +32,7 @@ def write_run(root: Path, alpha: str, method: str, family: str, geometry: dict, 
     unit = root / study.alpha_dir(alpha) / method / (family if layout == "unit" else "")
     run_dir = unit / level / f"seed{seed}"
     write_tsv(run_dir / "episodes.tsv", [{"episode": i + 1, "step": 100 * (i + 1), "return": r, "length": 100,
-                                          "success": s} for i, (s, r) in enumerate(zip(success, returns))])
+                                          "success": s} for i, (s, r) in enumerate(zip(success, returns, strict=True))])
     write_tsv(run_dir / "eval.tsv", [{"episode": 1, "return": 1.0, "length": 100, "success": 1}],
               ["episode", "return", "length", "success"])
     row = {"method": method, "family": family, "level": level, "seed": seed, "geometry": geometry,
@@ -128,7 +128,7 @@ def test_units_cover_the_grid_and_the_arm(params):
     assert pss.max_steps == 1000 and pss.path == "alpha-auto/pss/hca" and pss.members == 9
     assert [lv.name for lv in pss.levels] == ["hca_u8", "hca_u13.76", "hca_u19.5"]
     assert next(u for u in us if u.name == "0.5-sac-hch").transfer_params == {
-        "env": "hch", "methods": ["sac"], "seeds": [0, 1, 2], "episodes": 150, "alpha": 0.5}
+        "env": "hch", "methods": ["sac"], "seeds": [0, 1, 2], "episodes": 150, "shards": 3, "threads": 1, "alpha": 0.5}
 
 
 def test_estimate_minutes_on_known_numbers(params):
@@ -239,8 +239,17 @@ def test_paper_table_has_every_cell():
 def test_figures_and_frames_skip(tmp_path, params):
     runs = study.load_runs(fake_root(tmp_path / "runs"))
     hch = study.study_levels(params, ["hch"])
-    assert study.plot_returns(runs, hch, tmp_path / "r.png").stat().st_size > 0
-    assert study.plot_success(runs, hch, tmp_path / "s.png", alpha="0.5").stat().st_size > 0
+    for kind, alpha in (("return", "auto"), ("success", "0.5")):
+        png = study.plot_curves(runs, hch, tmp_path / f"{kind}.png", kind=kind, alpha=alpha)
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    with pytest.raises(ValueError, match="kind must be one of return, success"):
+        study.plot_curves(runs, hch, tmp_path / "x.png", kind="length")
+    # the curves one kind draws are the runs' own per-episode values, by method and level, seeds in order
+    from ist.study.figures import _by_method_level
+    curves = _by_method_level(runs, "auto", "success")
+    for r in runs:
+        if r.alpha == "auto":
+            assert any(np.array_equal(c, r.success) for c in curves[r.method][r.level])
     notes = study.render_ist_frames(runs, params, tmp_path / "frames")
     assert len(notes) == 3 and "policy.pt is missing" in notes[0] and "no IST run" in notes[1]
 

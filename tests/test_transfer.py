@@ -92,7 +92,7 @@ def test_a_populations_batched_skill_actions_equal_each_envs_own():
     levels = [("hch", {"d": 2.2, "h": 0.3}), ("hca", {"u": 8.0}), ("hcu", {"h": 0.25}), ("hch", {"d": 3.2, "h": 0.35})]
     together = [SkillActionWrapper(make(f, max_steps=30, **g), skills, "compose") for f, g in levels]
     alone = [SkillActionWrapper(make(f, max_steps=30, **g), skills, "compose") for f, g in levels]
-    for i, (a, b) in enumerate(zip(together, alone)):
+    for i, (a, b) in enumerate(zip(together, alone, strict=True)):
         a.reset(seed=i)
         b.reset(seed=i)
     rng = np.random.default_rng(1)
@@ -104,7 +104,7 @@ def test_a_populations_batched_skill_actions_equal_each_envs_own():
             _, _, _, _, info_t = together[i].step(acts[i])
             _, _, _, _, info_a = alone[i].step(acts[i])
             np.testing.assert_allclose(info_t["env_action"], info_a["env_action"], rtol=1e-5, atol=1e-6)
-    for a, b in zip(together, alone):
+    for a, b in zip(together, alone, strict=True):
         assert a.max_abs_zscore == pytest.approx(b.max_abs_zscore, rel=1e-5)
         assert a.max_abs_skill_action == pytest.approx(b.max_abs_skill_action, rel=1e-5)
         assert a.max_abs_zscore > 5.0  # the target envs lie outside the states the net was fitted on
@@ -230,7 +230,7 @@ def test_runs_trained_as_one_population_match_runs_alone(method, tmp_path):
           "checkpoint_every": 1000, "dtype": "float32", "skill_obs": "terrain"}
     plan = [("hch", {"d": 2.2, "h": 0.3}, 0), ("hcu", {"h": 0.25}, 1)]
     together = run_population(method, plan, tp, device="cpu", compile=False, **dirs)
-    for (family, geometry, seed), r in zip(plan, together):
+    for (family, geometry, seed), r in zip(plan, together, strict=True):
         alone = run(method, family, geometry, seed, tp, device="cpu", compile=False, **dirs)
         if method != "sac":  # every skill method logs its extremes (PST's were once a NaN swallowed into 0.0)
             assert np.isfinite(r["max_abs_zscore"]) and r["max_abs_zscore"] > 1.0

@@ -219,7 +219,7 @@ class SAC:
             if mask is None:
                 torch._foreach_lerp_(self._target_params, self._online_params, cfg.tau)
             else:
-                for t, o in zip(self._target_params, self._online_params):
+                for t, o in zip(self._target_params, self._online_params, strict=True):
                     t.copy_(torch.where(_per_member(mask, t), torch.lerp(t, o, cfg.tau), t))
 
         members = obs.shape[:-2]  # () alone, (M,) for a population: losses are member means

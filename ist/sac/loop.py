@@ -125,7 +125,7 @@ def _train_loop(envs: list[gym.Env], agent: SAC, total_steps: int, seeds: Sequen
     extra_state = extra_state or {}
     _check_loop_args(agent, total_steps, checkpoint_every, extra_state)
     cfg = agent.config
-    members = [_Member(env, _action_space(env, agent), int(seed), st) for env, seed, st in zip(envs, seeds, stop)]
+    members = [_Member(env, _action_space(env, agent), int(seed), st) for env, seed, st in zip(envs, seeds, stop, strict=True)]
     checkpoints = _Checkpoints(checkpoint_path, agent, members, extra_state)
     checkpoints.restore()
     steps_at_start = [m.step for m in members]
@@ -158,7 +158,7 @@ def _train_loop(envs: list[gym.Env], agent: SAC, total_steps: int, seeds: Sequen
             for i in live:
                 m = members[i]
                 next_obs, reward, terminated, truncated, info = m.env.step(_to_env_action(actions[i], m.space))
-                for column, v in zip(stored, (m.obs, actions[i], float(reward), next_obs, bool(terminated))):
+                for column, v in zip(stored, (m.obs, actions[i], float(reward), next_obs, bool(terminated)), strict=True):
                     column.append(v)
                 m.obs = next_obs
                 m.step += 1
@@ -302,7 +302,7 @@ class _Checkpoints:
                              "snapshots); delete it to start this run over")
         if len(ck["members"]) != len(self.members):
             raise ValueError(f"checkpoint {self.path} holds {len(ck['members'])} members, not {len(self.members)}")
-        for i, (m, snap) in enumerate(zip(self.members, ck["members"])):
+        for i, (m, snap) in enumerate(zip(self.members, ck["members"], strict=True)):
             if snap is None:
                 continue
             self.agent.load_member_state_dict(i, snap["agent"])

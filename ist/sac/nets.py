@@ -103,7 +103,7 @@ class StackedActor(nn.Module):
         self.weights = nn.ParameterList()
         self.biases = nn.ParameterList()
         with torch.no_grad():
-            for layer in zip(*linears):
+            for layer in zip(*linears, strict=True):
                 self.weights.append(nn.Parameter(torch.stack([lin.weight.T for lin in layer]).contiguous()))
                 self.biases.append(nn.Parameter(torch.stack([lin.bias[None] for lin in layer]).contiguous()))
             self.weights.append(nn.Parameter(torch.stack([torch.cat([a.mean.weight, a.log_std.weight]).T
@@ -114,7 +114,7 @@ class StackedActor(nn.Module):
     def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         x = obs
         n = len(self.weights)
-        for i, (w, b) in enumerate(zip(self.weights, self.biases)):
+        for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
             if i < n - 1:
                 x = F.relu(torch.baddbmm(b, x, w))
             else:  # the mean and log-std heads, in fp32 also under autocast
@@ -133,7 +133,7 @@ class StackedActor(nn.Module):
         a, n = self.act_dim, len(tensors) // 2
         ws, bs = tensors[:n], tensors[n:]
         out: list[torch.Tensor] = []
-        for w, b in zip(ws[:-1], bs[:-1]):
+        for w, b in zip(ws[:-1], bs[:-1], strict=True):
             out += [w[i].T.clone(), b[i, 0].clone()]
         hw, hb = ws[-1][i], bs[-1][i, 0]
         return out + [hw[:, :a].T.clone(), hb[:a].clone(), hw[:, a:].T.clone(), hb[a:].clone()]
@@ -166,7 +166,7 @@ class TwinQ(nn.Module):
         sizes = [obs_dim + act_dim, *hidden_sizes, 1]
         self.weights = nn.ParameterList()
         self.biases = nn.ParameterList()
-        for fan_in, fan_out in zip(sizes[:-1], sizes[1:]):
+        for fan_in, fan_out in zip(sizes[:-1], sizes[1:], strict=True):
             bound = 1.0 / math.sqrt(fan_in)
             self.weights.append(nn.Parameter(torch.empty(critics, fan_in, fan_out).uniform_(-bound, bound)))
             self.biases.append(nn.Parameter(torch.empty(critics, 1, fan_out).uniform_(-bound, bound)))
@@ -177,8 +177,8 @@ class TwinQ(nn.Module):
         out = cls.__new__(cls)
         nn.Module.__init__(out)
         with torch.no_grad():
-            out.weights = nn.ParameterList([nn.Parameter(torch.stack(ws)) for ws in zip(*(t.weights for t in twins))])
-            out.biases = nn.ParameterList([nn.Parameter(torch.stack(bs)) for bs in zip(*(t.biases for t in twins))])
+            out.weights = nn.ParameterList([nn.Parameter(torch.stack(ws)) for ws in zip(*(t.weights for t in twins), strict=True)])
+            out.biases = nn.ParameterList([nn.Parameter(torch.stack(bs)) for bs in zip(*(t.biases for t in twins), strict=True)])
         return out
 
     def forward(self, obs: torch.Tensor, act: torch.Tensor, detach_params: bool = False) -> torch.Tensor:
@@ -186,7 +186,7 @@ class TwinQ(nn.Module):
         x = torch.cat([obs, act], dim=-1)  # (B, in) or (M, B, in)
         x = x.unsqueeze(-3).expand(*lead, *x.shape[-2:]).reshape(-1, *x.shape[-2:])  # (critics, B, in)
         n = len(self.weights)
-        for i, (w, b) in enumerate(zip(self.weights, self.biases)):
+        for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
             if detach_params:
                 w, b = w.detach(), b.detach()
             b, w = b.reshape(-1, *b.shape[-2:]), w.reshape(-1, *w.shape[-2:])

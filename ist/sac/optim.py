@@ -59,7 +59,7 @@ class Adam:
         self.steps.add_(mask.to(self.steps.dtype))
         step_size = self.lr / (1 - beta1**self.steps)  # (M,); inf for a member never stepped, discarded below
         bias_correction2_sqrt = (1 - beta2**self.steps).sqrt()
-        for p, m, v, g in zip(self.params, self.exp_avg, self.exp_avg_sq, grads):
+        for p, m, v, g in zip(self.params, self.exp_avg, self.exp_avg_sq, grads, strict=True):
             keep = _per_member(mask, p)
             m_new = torch.lerp(m, g, 1 - beta1)
             v_new = torch.addcmul(v * beta2, g, g, value=1 - beta2)
@@ -75,7 +75,7 @@ class Adam:
 
     def load_state_dict(self, d: dict[str, Any]) -> None:
         with torch.no_grad():
-            for dst, src in zip(self.exp_avg + self.exp_avg_sq, list(d["exp_avg"]) + list(d["exp_avg_sq"])):
+            for dst, src in zip(self.exp_avg + self.exp_avg_sq, list(d["exp_avg"]) + list(d["exp_avg_sq"]), strict=True):
                 dst.copy_(src)
             self.steps.copy_(d["steps"])
         self.lr, self.betas, self.eps = float(d["lr"]), tuple(d["betas"]), float(d["eps"])

@@ -93,7 +93,7 @@ class PopulationSAC(SAC):
         """
         rows = torch.as_tensor(list(members), dtype=torch.long, device=self.device)
         slots = torch.as_tensor([self.buffers[i].ptr for i in members], dtype=torch.long, device=self.device)
-        for k, v in zip(ReplayBuffer.FIELDS, (obs, act, rew, next_obs, terminated)):
+        for k, v in zip(ReplayBuffer.FIELDS, (obs, act, rew, next_obs, terminated), strict=True):
             self._storage[k][rows, slots] = torch.as_tensor(np.asarray(v, dtype=np.float32), device=self.device)
         for i in members:
             buf = self.buffers[i]
@@ -150,7 +150,7 @@ class PopulationSAC(SAC):
 
         twin = lambda m: {k: v[i].detach().clone() for k, v in m.state_dict().items()}  # noqa: E731
         return {
-            "actor": dict(zip(self._actor_keys, sa.member_tensors([p.detach() for p in actor_params], i))),
+            "actor": dict(zip(self._actor_keys, sa.member_tensors([p.detach() for p in actor_params], i), strict=True)),
             "qf": twin(self.qf), "qf_target": twin(self.qf_target),
             "actor_opt": opt(self.actor_opt, True), "q_opt": opt(self.q_opt, False),
             "alpha_opt": opt(self.alpha_opt, False) if self.alpha_opt is not None else {},
@@ -177,7 +177,7 @@ class PopulationSAC(SAC):
                     if actor:
                         sa.set_member_tensors(mine, i, theirs)
                     else:
-                        for t, s in zip(mine, theirs):
+                        for t, s in zip(mine, theirs, strict=True):
                             t[i].copy_(s)
                 o.steps[i] = d[key]["steps"]
             self.log_alpha[i] = d["log_alpha"]

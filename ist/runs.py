@@ -1,0 +1,88 @@
+"""A method's transfer runs as the stages train and write them: the plan, its shards, the run directories.
+
+``stages/transfer.py`` (the default pipeline) and ``stages/study_unit.py`` (the study) both go
+through here, so a study unit trains and writes its runs exactly as the transfer stage would at
+the same params: one ``(family, geometry, seed)`` a run, split into ``transfer.shards``
+populations (:func:`ist.executor.shard_jobs`), and one directory a run::
+
+    <out>/<level>/seed<s>/episodes.tsv   one row a training episode (episode, step, return, length, success)
+                          eval.tsv       the final policy's evaluation episodes
+                          policy.pt      the final policy (ist.transfer.save_policy)
+                          summary.json   method, family, level, seed, geometry, success rates, ... (+ ``record``)
+"""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+from typing import Any
+
+from ist import executor, pipeline, transfer
+from ist.io import write_json, write_tsv
+from ist.params import level_name, target_levels
+
+# what a skill method reads: (file whose digest keys the checkpoint, the stage that makes it), and its directories
+UPSTREAM = {"ist": ("data/skills/skills.pt", "distill_skills"), "pst": ("data/diayn/policy.pt", "pretrain_diayn"),
+            "pss": ("data/diayn/policy.pt", "pretrain_diayn")}
+DIRS = {"ist": {"skills_dir": "data/skills"}, "pst": {"diayn_dir": "data/diayn"}, "pss": {"diayn_dir": "data/diayn"}}
+KEY_STATES = ("data/collect/data.npz", "collect_states_actions")
+
+Plan = list[tuple[str, dict, int]]
+
+
+def plan(params: dict) -> Plan:
+    """Every run of one method at ``params`` (``transfer.env``'s levels x ``transfer.seeds``), level-major."""
+    seeds = params["transfer"]["seeds"]
+    return [(family, geometry, seed) for family, geometry in target_levels(params) for seed in seeds]
+
+
+def method_jobs(method: str, params: dict, stage: str = "transfer") -> tuple[Plan, list[executor.ShardJob]]:
+    """The plan of ``method`` at ``params`` and its shards, each with a checkpoint that outlives an interrupted stage.
+
+    Every shard resumes from its checkpoint, keyed by ``stage`` (whose dvc.yaml deps give the code
+    digest), the transfer params, the shard's runs and the digests of the upstream files (other
+    skills or key states never resume an old checkpoint). Fails with the stage to run when an
+    upstream output is missing.
+    """
+    tp = params["transfer"]
+    upstream = ""
+    if method in UPSTREAM:
+        upstream = hashlib.md5(pipeline.require(*UPSTREAM[method]).read_bytes()).hexdigest()
+    kwargs: dict[str, Any] = {"device": params["device"], "compile": params["compile"]}
+    if method in DIRS:  # the skills' input bound, from the key states S~ (picklable: it travels to Ray tasks)
+        states = pipeline.require(*KEY_STATES)
+        kwargs["inputs"] = transfer.source_state_bound(states, tp["input_clip"])
+        upstream += hashlib.md5(states.read_bytes()).hexdigest()
+    runs = plan(params)
+    jobs = executor.shard_jobs(method, runs, tp, dirs=DIRS.get(method, {}), kwargs=kwargs,
+                               checkpoint=lambda part: pipeline.checkpoint_path(stage, method, part, tp, upstream))
+    return runs, jobs
+
+
+def write_run(run_dir: str | Path, method: str, family: str, geometry: dict, seed: int, result: dict[str, Any],
+              record: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Write one run's directory (``<out>/<level>/seed<s>``: this module's layout) and return its summary row.
+
+    ``result`` is one row of :func:`ist.executor.run_shard`; ``record`` adds fields to the summary
+    (the study's unit record: commit, dtype, threads, CPU, device, wall time).
+    """
+    run_dir = Path(run_dir)
+    write_tsv(run_dir / "episodes.tsv", result["episodes"])
+    write_tsv(run_dir / "eval.tsv", result["eval"], ["episode", "return", "length", "success"])
+    transfer.save_policy(run_dir / "policy.pt", result["policy"], method, family, geometry, result["max_steps"])
+    row = {"method": method, "family": family, "level": level_name(family, geometry), "seed": seed,
+           "geometry": geometry, **{k: v for k, v in result.items() if k not in ("policy", "episodes", "eval")},
+           **(record or {})}
+    write_json(run_dir / "summary.json", row)
+    return row
+
+
+def run_dir(out: str | Path, family: str, geometry: dict, seed: int) -> Path:
+    """``<out>/<level>/seed<s>``."""
+    return Path(out) / level_name(family, geometry) / f"seed{seed}"
+
+
+def progress_line(method: str, row: dict[str, Any]) -> str:
+    """One line a finished run: ``transfer ist hch_d2.2_h0.3 seed 0: success rate 15.0% (final policy 20.0%)``."""
+    return (f"transfer {method} {row['level']} seed {row['seed']}: success rate {100 * row['success_rate']:.1f}% "
+            f"(final policy {100 * row['eval_success_rate']:.1f}%)")

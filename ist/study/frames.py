@@ -1,0 +1,68 @@
+"""Fig. 8 of the study: frames of the final IST policy on each family."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+from ist.params import FAMILIES
+from ist.study.load import Run
+from ist.study.plan import episode_cap, format_alpha, study_levels
+
+
+def render_ist_frames(runs: Sequence[Run], params: Mapping[str, Any], out_dir: str | Path, *,
+                      skills_dir: str | Path = "data/skills", collect_npz: str | Path = "data/collect/data.npz",
+                      alpha: str = "auto", which: str = "last", n_frames: int = 6) -> list[str]:
+    """Fig. 8: frames of the final IST policy on each family (``ist_<level>.png`` strip and ``.gif``).
+
+    For each family, the IST run of the lowest seed at ``alpha`` on its hardest level
+    (``which="last"``, the family's last level) or on every level (``"all"``), rendered as
+    ``stages/tables.py`` does (deterministic policy, skills sampled). Needs the run's
+    ``policy.pt``, the distilled skills (``skills_dir``) and the key states (``collect_npz``);
+    whatever is missing is skipped. Returns one line a level: what was written, or why not.
+    """
+    if which not in ("last", "all"):
+        raise ValueError(f"which must be 'last' or 'all', got {which!r}")
+    alpha = format_alpha(alpha)
+    ist_runs: dict[str, list[Run]] = {}
+    for r in runs:
+        if r.method == "ist" and r.alpha == alpha:
+            ist_runs.setdefault(r.level, []).append(r)
+    notes: dict[str, str] = {}  # by level, in Table 1's order
+    todo: list[tuple[Run, Path]] = []
+    for fam in FAMILIES:
+        fam_levels = study_levels(params, [fam])
+        for lv in (fam_levels[-1:] if which == "last" else fam_levels):
+            rs = sorted(ist_runs.get(lv.name, []), key=lambda r: r.seed)
+            policy = rs[0].path / "policy.pt" if rs else None
+            notes[lv.name] = "to do"
+            if policy is None:
+                notes[lv.name] = f"{lv.name}: skipped, no IST run at alpha {alpha}"
+            elif not policy.exists():
+                notes[lv.name] = f"{lv.name}: skipped, {policy} is missing"
+            else:
+                todo.append((rs[0], policy))
+    if todo and not (Path(skills_dir, "skills.pt").exists() and Path(collect_npz).exists()):
+        for r, _ in todo:
+            notes[r.level] = (f"{r.level}: skipped, the skills ({skills_dir}/skills.pt) or key states ({collect_npz}) "
+                              "are missing")
+        todo = []
+    if todo:
+        from ist import transfer
+        from ist.render import render_frames, save_gif, save_strip
+
+        tp = params["transfer"]
+        inputs = transfer.source_state_bound(collect_npz, tp["input_clip"])
+        out_dir = Path(out_dir)
+        for r, policy in todo:
+            agent, _ = transfer.load_policy(policy)
+            cap = r.max_steps or episode_cap(tp, "ist")
+            # the policy as trained and evaluated: deterministic, its skills sampled (as stages/tables.py draws it)
+            env = transfer.make_method_env("ist", r.family, dict(r.geometry), cap, inputs=inputs,
+                                           skills_dir=skills_dir, skill_obs=tp["skill_obs"],
+                                           render_mode="rgb_array", width=320, height=240)
+            frames = render_frames(env, policy=lambda o, a=agent: a.act(o, deterministic=True), steps=cap, every=4)
+            save_gif(frames, out_dir / f"ist_{r.level}.gif", fps=5)
+            save_strip(frames, out_dir / f"ist_{r.level}.png", n=n_frames)
+            notes[r.level] = f"{r.level}: ist_{r.level}.png, ist_{r.level}.gif (seed {r.seed})"
+    return list(notes.values())

@@ -1,0 +1,184 @@
+"""The study's plan: its levels, its units (one method on one family, all seeds) and their time bounds.
+
+The grid, the units and the directory layout are described in :mod:`ist.study`. Everything here is
+a pure function of the loaded params.yaml; ``stages/study_unit.py`` trains a unit from it.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import dataclass
+from typing import Any, Mapping, Sequence
+
+from ist.params import FAMILIES, METHODS, level_name
+from ist.report import level_label
+
+STUDY_SEEDS: tuple[int, ...] = (0, 1, 2)
+STUDY_EPISODES = 150
+ARM_ALPHA = 0.5
+ARM_FAMILIES: tuple[str, ...] = ("hch",)
+
+#: 2-core CPU): member env steps per second, everything included, by population size.
+MEASURED_MEMBER_STEPS_PER_S = {3: 372.0, 27: 477.0}
+
+
+
+def format_alpha(alpha: Any) -> str:
+    """The temperature as the table writes it: ``auto``, or a fixed value as ``%g`` (``0.5``)."""
+    if isinstance(alpha, str) and alpha.strip().lower() == "auto":
+        return "auto"
+    try:
+        value = float(alpha)
+    except (TypeError, ValueError):
+        raise ValueError(f"alpha must be 'auto' or a number, got {alpha!r}") from None
+    if not (value > 0 and math.isfinite(value)):
+        raise ValueError(f"a fixed alpha must be a finite number > 0, got {alpha!r}")
+    return f"{value:g}"
+
+
+def alpha_dir(alpha: Any) -> str:
+    """The directory of one temperature below the runs root: ``alpha-auto``, ``alpha-0.5``."""
+    return f"alpha-{format_alpha(alpha)}"
+
+
+@dataclass(frozen=True)
+class Level:
+    """One Table 1 column: its family, its name (``hch_d2.2_h0.3``), its geometry and heading (``d=2.2 h=0.3``)."""
+
+    family: str
+    name: str
+    geometry: Mapping[str, float]
+
+    @property
+    def label(self) -> str:
+        return level_label(dict(self.geometry))
+
+
+def study_levels(params: Mapping[str, Any], families: Sequence[str] = FAMILIES) -> list[Level]:
+    """The Table 1 levels of ``families`` from params.yaml ``envs``, in the table's order."""
+    return [Level(fam, level_name(fam, geom), dict(geom)) for fam in families for geom in params["envs"][fam]["levels"]]
+
+
+@dataclass(frozen=True)
+class Unit:
+    """One study unit: one method on the levels of one family, all seeds.
+
+    It trains as the transfer stage would with :attr:`transfer_params` in place: one population a
+    level (its seeds; ``transfer.shards`` = the levels), one level after another, with
+    ``threads`` torch threads, so a unit's levels can be trained, and committed, one at a time.
+
+    ``name`` (e.g. ``auto-ist-hch``, ``0.5-pss-hch``) is unique in the study; ``path`` is the unit's
+    directory relative to the runs root (``alpha-auto/ist/hch``). ``max_steps`` is the method's
+    episode cap, ``eval_episodes`` the final policy's evaluation episodes a run, ``evals`` how many
+    times they are played (2 for the skill methods: sampled and mean skills; 1 for sac).
+    """
+
+    name: str
+    method: str
+    family: str
+    alpha: str
+    seeds: tuple[int, ...]
+    episodes: int
+    levels: tuple[Level, ...]
+    max_steps: int
+    eval_episodes: int = 5
+    evals: int = 1
+    threads: int = 1
+
+    @property
+    def path(self) -> str:
+        return f"{alpha_dir(self.alpha)}/{self.method}/{self.family}"
+
+    @property
+    def members(self) -> int:
+        """Runs trained together: levels x seeds."""
+        return len(self.levels) * len(self.seeds)
+
+    @property
+    def transfer_params(self) -> dict[str, Any]:
+        """The ``transfer`` params that differ from the defaults in this unit (for ``dvc exp run -S``)."""
+        out: dict[str, Any] = {"env": self.family, "methods": [self.method], "seeds": list(self.seeds),
+                               "episodes": self.episodes, "shards": len(self.levels), "threads": self.threads}
+        if self.alpha != "auto":
+            out["alpha"] = float(self.alpha)
+        return out
+
+
+def episode_cap(tp: Mapping[str, Any], method: str) -> int:
+    """A method's episode cap in steps from the ``transfer`` params (``max_steps``: one integer or one per method)."""
+    caps = tp["max_steps"]
+    return int(caps[method] if isinstance(caps, Mapping) else caps)
+
+
+def units(params: Mapping[str, Any], *, seeds: Sequence[int] | None = None, episodes: int | None = None,
+          methods: Sequence[str] = METHODS, families: Sequence[str] = FAMILIES, arm_alpha: float | None | str = "study",
+          arm_families: Sequence[str] | None = None, threads: int | None = None) -> list[Unit]:
+    """The study's units: ``methods`` x ``families`` at ``alpha: auto``, then the arm at ``arm_alpha``.
+
+    ``params`` is the loaded params.yaml (``envs`` gives the levels; ``transfer.max_steps`` the
+    episode caps; ``transfer.eval_episodes`` the evaluation episodes; ``study`` the seeds, episodes,
+    arm and threads, where the keywords leave them unset; without a ``study`` group, the module's
+    constants). ``arm_alpha=None`` leaves the arm out. Each unit trains ``len(levels) * len(seeds)`` members.
+    """
+    st = params.get("study") or {}
+    seeds = list(st.get("seeds", STUDY_SEEDS) if seeds is None else seeds)
+    episodes = int(st.get("episodes", STUDY_EPISODES) if episodes is None else episodes)
+    arm_alpha = st.get("arm_alpha", ARM_ALPHA) if arm_alpha == "study" else arm_alpha
+    arm_families = list(st.get("arm_families", ARM_FAMILIES) if arm_families is None else arm_families)
+    threads = int(st.get("threads", 1) if threads is None else threads)
+    if len(seeds) < 1 or len(set(seeds)) != len(seeds):
+        raise ValueError(f"seeds must be distinct and at least one, got {list(seeds)}")
+    if episodes < 1:
+        raise ValueError(f"episodes must be >= 1, got {episodes}")
+    tp = params["transfer"]
+    grid = [("auto", fam) for fam in families]
+    if arm_alpha is not None:
+        grid += [(format_alpha(arm_alpha), fam) for fam in arm_families]
+    out = []
+    for alpha, fam in grid:
+        for m in methods:
+            if m not in METHODS:
+                raise ValueError(f"unknown method {m!r}; allowed: {', '.join(METHODS)}")
+            out.append(Unit(name=f"{alpha}-{m}-{fam}", method=m, family=fam, alpha=alpha, seeds=tuple(seeds),
+                            episodes=episodes, levels=tuple(study_levels(params, [fam])),
+                            max_steps=episode_cap(tp, m), eval_episodes=int(tp.get("eval_episodes", 5)),
+                            evals=1 if m == "sac" else 2, threads=threads))
+    return out
+
+
+def unit_params(params: Mapping[str, Any], unit: Unit) -> dict[str, Any]:
+    """The whole params a unit trains at: ``params`` with :attr:`Unit.transfer_params` in place, validated."""
+    from ist.params import validate
+
+    out = copy.deepcopy(dict(params))
+    out["transfer"] = {**out["transfer"], **unit.transfer_params}
+    return validate(out)
+
+
+def find_unit(params: Mapping[str, Any], name: str) -> Unit:
+    """The unit called ``name`` (``auto-ist-hch``); a ParamError lists the allowed names."""
+    from ist.params import ParamError
+
+    known = units(params)
+    for u in known:
+        if u.name == name:
+            return u
+    raise ParamError(f"unknown study unit {name!r}; allowed: {', '.join(u.name for u in known)}")
+
+
+def estimate_minutes(unit: Unit, member_steps_per_s: float = MEASURED_MEMBER_STEPS_PER_S[3],
+                     overhead_minutes: float = 1.0) -> float:
+    """An upper bound of a unit's wall-clock minutes at ``member_steps_per_s``.
+
+    Every training episode is counted at its full cap (success ends episodes early, so real runs
+    take less), plus the evaluation episodes (``evals`` x ``eval_episodes`` a run, also at the cap,
+    counted at the training rate though they make no updates), plus ``overhead_minutes`` (compiling
+    the update: about 35 s cold, 5 s from torch's cache; loading; writing). The default rate is the
+    slowest measured end-to-end rate (3 members, idle 2-core CPU); a CPU shared with other busy
+    processes is slower.
+    """
+    if member_steps_per_s <= 0:
+        raise ValueError(f"member_steps_per_s must be > 0, got {member_steps_per_s}")
+    steps = unit.members * (unit.episodes + unit.evals * unit.eval_episodes) * unit.max_steps
+    return steps / member_steps_per_s / 60.0 + overhead_minutes

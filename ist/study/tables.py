@@ -1,0 +1,201 @@
+"""The study's tables: ``table.csv`` (DESIGN.md's columns), flat metrics, and Table 1's layout beside the paper."""
+
+from __future__ import annotations
+
+from typing import Any, Iterable, Mapping, Sequence
+
+import numpy as np
+import pandas as pd
+
+from ist.params import FAMILIES, METHODS
+from ist.report import FAMILY_LABELS, METHOD_LABELS
+from ist.study.bootstrap import CI_LEVEL, N_BOOT, bootstrap_ci
+from ist.study.load import Run
+from ist.study.plan import ARM_ALPHA, ARM_FAMILIES, Level, Unit, format_alpha
+
+#: ``reports/study/table.csv``'s columns (DESIGN.md's contract), in this order.
+TABLE_COLUMNS = ("method", "family", "level", "alpha", "seeds", "episodes", "success_rate", "ci_low", "ci_high",
+                 "mean_return")
+
+#: The paper's Table 1 (success rate in % within 1,000 training episodes), by method and level name
+#: (:func:`ist.params.level_name`). ``None`` where the paper prints '—' ("denotes failure": no rate given).
+PAPER_TABLE1: dict[str, dict[str, float | None]] = {
+    "ist": {"hch_d2.2_h0.3": 93.2, "hch_d3.2_h0.3": 84.9, "hch_d3.2_h0.35": 83.8,
+            "hca_u8": 100.0, "hca_u13.76": 99.3, "hca_u19.5": 97.2,
+            "hcu_h0.25": 98.8, "hcu_h0.3": 97.4, "hcu_h0.35": 95.2},
+    "pst": {"hch_d2.2_h0.3": 73.5, "hch_d3.2_h0.3": 69.0, "hch_d3.2_h0.35": 64.7,
+            "hca_u8": 99.9, "hca_u13.76": 99.1, "hca_u19.5": 97.2,
+            "hcu_h0.25": 97.3, "hcu_h0.3": 97.1, "hcu_h0.35": 94.8},
+    "pss": {"hch_d2.2_h0.3": 50.1, "hch_d3.2_h0.3": 32.4, "hch_d3.2_h0.35": 37.2,
+            "hca_u8": 95.0, "hca_u13.76": 58.8, "hca_u19.5": 45.1,
+            "hcu_h0.25": 75.8, "hcu_h0.3": 72.3, "hcu_h0.35": None},
+    "sac": {"hch_d2.2_h0.3": 80.5, "hch_d3.2_h0.3": 75.4, "hch_d3.2_h0.35": None,
+            "hca_u8": 99.2, "hca_u13.76": 99.7, "hca_u19.5": 98.1,
+            "hcu_h0.25": None, "hcu_h0.3": None, "hcu_h0.35": None},
+}
+PAPER_EPISODES = 1000
+
+
+def _level_key(run: Run) -> tuple:
+    fam = FAMILIES.index(run.family) if run.family in FAMILIES else len(FAMILIES)
+    return (fam, run.family, tuple(float(run.geometry[k]) for k in sorted(run.geometry)), run.level)
+
+
+def _alpha_key(alpha: str) -> tuple:
+    return (0, 0.0) if alpha == "auto" else (1, float(alpha))
+
+
+def _method_key(method: str) -> tuple:
+    return (METHODS.index(method), method) if method in METHODS else (len(METHODS), method)
+
+
+def study_table(runs: Iterable[Run], *, n_boot: int = N_BOOT, seed: int = 0, level: float = CI_LEVEL,
+                resample: str = "seeds+episodes") -> pd.DataFrame:
+    """``reports/study/table.csv``: one row per method x level x temperature present in ``runs``.
+
+    Columns :data:`TABLE_COLUMNS`: ``alpha`` as text (``auto``, ``0.5``); ``seeds`` the number of
+    runs (seeds) in the cell; ``episodes`` the fewest training episodes of one of its runs;
+    ``success_rate`` the mean over its runs of each run's successful / all training episodes;
+    ``ci_low``, ``ci_high`` its :func:`bootstrap_ci`; ``mean_return`` the mean over runs of each
+    run's mean training return. Rates are fractions in [0, 1]. Rows ordered by temperature (auto
+    first), method (ist, pst, pss, sac), family and level as in Table 1.
+    """
+    cells: dict[tuple, list[Run]] = {}
+    for r in runs:
+        cells.setdefault((r.alpha, r.method, r.level), []).append(r)
+    rows = []
+    for (alpha, method, lvl), rs in cells.items():
+        rs = sorted(rs, key=lambda r: r.seed)
+        lo, hi = bootstrap_ci([r.success for r in rs], level=level, n_boot=n_boot, seed=seed, resample=resample)
+        rows.append({"method": method, "family": rs[0].family, "level": lvl, "alpha": alpha, "seeds": len(rs),
+                     "episodes": min(r.episodes for r in rs),
+                     "success_rate": float(np.mean([r.success_rate for r in rs])), "ci_low": lo, "ci_high": hi,
+                     "mean_return": float(np.mean([r.mean_return for r in rs])),
+                     "_key": (_alpha_key(alpha), _method_key(method), _level_key(rs[0]))})
+    if not rows:
+        return pd.DataFrame({c: pd.Series(dtype=object) for c in TABLE_COLUMNS})
+    df = pd.DataFrame(rows).sort_values("_key", kind="stable").drop(columns="_key").reset_index(drop=True)
+    return df[list(TABLE_COLUMNS)]
+
+
+def flat_metrics(table: pd.DataFrame) -> dict[str, float]:
+    """Flat DVC metrics of the table: ``<alpha>.<method>.<level>.<key>`` (e.g. ``auto.ist.hch_d2.2_h0.3.success_rate``).
+
+    Keys: success_rate, ci_low, ci_high, mean_return, seeds, episodes.
+    """
+    out: dict[str, float] = {}
+    for row in table.itertuples(index=False):
+        for key in ("success_rate", "ci_low", "ci_high", "mean_return", "seeds", "episodes"):
+            v = getattr(row, key)
+            out[f"{row.alpha}.{row.method}.{row.level}.{key}"] = int(v) if key in ("seeds", "episodes") else float(v)
+    return dict(sorted(out.items()))
+
+
+def cell_text(rate: float, lo: float, hi: float) -> str:
+    """A table cell in %: ``12.3 [8.0, 17.1]``."""
+    return f"{100 * rate:.1f} [{100 * lo:.1f}, {100 * hi:.1f}]"
+
+
+def _header(levels: Sequence[Level]) -> list[str]:
+    fams = [FAMILY_LABELS.get(lv.family, lv.family) for lv in levels]
+    head1 = "| Environment | " + " | ".join(f if i == 0 or fams[i - 1] != f else "" for i, f in enumerate(fams)) + " |"
+    head2 = "| | " + " | ".join(lv.label for lv in levels) + " |"
+    return [head1, "|---|" + "---|" * len(levels), head2]
+
+
+def _cells(table: pd.DataFrame, alpha: str) -> dict[tuple[str, str], str]:
+    sub = table[table["alpha"] == alpha] if len(table) else table
+    return {(r.method, r.level): cell_text(r.success_rate, r.ci_low, r.ci_high) for r in sub.itertuples(index=False)}
+
+
+MISSING_CELL = "not run"
+
+
+def table_markdown(table: pd.DataFrame, levels: Sequence[Level], *, alpha: str = "auto",
+                   methods: Sequence[str] = METHODS) -> str:
+    """One block of Table 1's layout: methods as rows, family/level columns, ``rate [low, high]`` in %.
+
+    Cells of ``table`` (:func:`study_table`) at temperature ``alpha``; a cell without runs reads
+    ``not run`` (never a number).
+    """
+    cells = _cells(table, format_alpha(alpha))
+    rows = [f"| {METHOD_LABELS.get(m, m)} | " + " | ".join(cells.get((m, lv.name), MISSING_CELL) for lv in levels) + " |"
+            for m in methods]
+    return "\n".join(_header(levels) + rows) + "\n"
+
+
+def paper_cell(method: str, level: str) -> str:
+    """The paper's Table 1 cell (``93.2``; ``—`` where it reports failure; ``n/a`` off its table)."""
+    if level not in PAPER_TABLE1.get(method, {}):
+        return "n/a"
+    v = PAPER_TABLE1[method][level]
+    return "—" if v is None else f"{v:.1f}"
+
+
+def beside_paper_markdown(table: pd.DataFrame, levels: Sequence[Level], *, alpha: str = "auto",
+                          methods: Sequence[str] = METHODS) -> str:
+    """Our Table 1 beside the paper's (for the README): for each method a row of ours, then the paper's in italics."""
+    cells = _cells(table, format_alpha(alpha))
+    rows = []
+    for m in methods:
+        label = METHOD_LABELS.get(m, m)
+        rows.append(f"| {label} | " + " | ".join(cells.get((m, lv.name), MISSING_CELL) for lv in levels) + " |")
+        rows.append(f"| *{label}, paper* | " + " | ".join(f"*{paper_cell(m, lv.name)}*" for lv in levels) + " |")
+    return "\n".join(_header(levels) + rows) + "\n"
+
+
+def coverage(expected: Sequence[Unit], runs: Iterable[Run]) -> list[tuple[Unit, int]]:
+    """For each expected unit, how many of its ``members`` (level x seed) runs are present."""
+    have = {(r.alpha, r.method, r.level, r.seed) for r in runs}
+    return [(u, sum((u.alpha, u.method, lv.name, s) in have for lv in u.levels for s in u.seeds)) for u in expected]
+
+
+BOOTSTRAP_SENTENCE = (
+    "The interval is a 95 % two-level percentile bootstrap (10,000 draws, fixed generator seed): the seeds are "
+    "drawn with replacement, then each drawn run's training episodes are drawn with replacement, and the mean "
+    "over the drawn seeds of each drawn run's success rate is taken; with only 3 seeds, resampling the seeds "
+    "alone would give at most 10 distinct means.")
+
+
+def study_markdown(table: pd.DataFrame, levels: Sequence[Level], expected: Sequence[Unit], runs: Sequence[Run],
+                   *, caps: Mapping[str, int], arm_alpha: Any = ARM_ALPHA,
+                   arm_families: Sequence[str] = ARM_FAMILIES) -> str:
+    """``reports/study/table.md``: the main block (``alpha: auto``), the arm's block, and what is missing."""
+    seeds = sorted({s for u in expected for s in u.seeds})
+    episodes = sorted({u.episodes for u in expected})
+    cap_text = ", ".join(f"{METHOD_LABELS.get(m, m)} {caps[m]}" for m in METHODS if m in caps)
+    arm = format_alpha(arm_alpha)
+    parts = [
+        "# The study: Table 1 on all nine levels",
+        "",
+        f"Success rate (%) within the training episodes: successful training episodes over all of them, per run, then "
+        f"the mean over seeds; in brackets its 95 % interval. Planned: seeds {seeds}, "
+        f"{'/'.join(map(str, episodes))} training episodes a run (the paper: {PAPER_EPISODES}), episode caps in steps "
+        f"{cap_text}. {BOOTSTRAP_SENTENCE} `{MISSING_CELL}`: no run of that cell in the study yet.",
+        "",
+        "## Temperature auto (transfer.alpha: auto, target entropy −|A|)",
+        "",
+        beside_paper_markdown(table, levels, alpha="auto"),
+        f"## Temperature fixed at {arm} (transfer.alpha: {arm}, the authors' value)",
+        "",
+        table_markdown(table, [lv for lv in levels if lv.family in arm_families], alpha=arm),
+    ]
+    cov = coverage(expected, runs)
+    missing = [u.name for u, n in cov if n == 0]
+    partial = [f"{u.name} ({n} of {u.members} runs)" for u, n in cov if 0 < n < u.members]
+    few: dict[str, set[int]] = {}
+    for r in runs:
+        if r.episodes < min(episodes):
+            few.setdefault(f"{r.alpha}-{r.method}-{r.level}", set()).add(r.episodes)
+    short = [f"{cell} ({'/'.join(map(str, sorted(n)))} episodes)" for cell, n in sorted(few.items())]
+    notes = []
+    if missing:
+        notes.append(f"Units not run yet ({len(missing)} of {len(cov)}), skipped: {', '.join(missing)}.")
+    if partial:
+        notes.append(f"Units only partly present: {', '.join(partial)}.")
+    if short:
+        notes.append(f"Runs with fewer training episodes than planned: {', '.join(short)}.")
+    if not notes:
+        notes.append(f"All {len(cov)} units are present.")
+    parts += ["## Coverage", "", *notes, ""]
+    return "\n".join(parts)

@@ -1,0 +1,170 @@
+"""stages/study_unit.py: a study unit trains and writes exactly what the transfer stage would, level by level.
+
+Tiny runs (eager SAC, 32-unit layers, 30-step episodes, one thread), in a tiny project at tmp_path.
+"""
+
+import copy
+import importlib.util
+import json
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+import yaml
+
+from ist import executor
+from ist.params import ParamError
+
+ROOT = Path(__file__).resolve().parents[1]
+PARAMS = yaml.safe_load((ROOT / "params.yaml").read_text())
+TINY = {"eval_episodes": 1, "max_steps": 30, "hidden_sizes": [32, 32], "batch_size": 16, "buffer_size": 400,
+        "learning_starts": 20, "checkpoint_every": 1000}
+STUDY = {"seeds": [0, 1], "episodes": 3, "arm_alpha": 0.5, "arm_families": ["hch"], "threads": 1}
+LEVELS = ["hch_d2.2_h0.3", "hch_d3.2_h0.3", "hch_d3.2_h0.35"]
+
+
+def _load(name: str, path: Path):
+    spec = importlib.util.spec_from_file_location(name, path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _project(tmp: Path, monkeypatch, **transfer) -> Path:
+    """A tiny project: ist and stages linked, params.yaml at tiny size, a random DIAYN policy and key states."""
+    from test_executor import _save_tiny_diayn
+
+    tmp.mkdir(parents=True, exist_ok=True)
+    for name in ("ist", "stages"):
+        (tmp / name).symlink_to(ROOT / name)
+    (tmp / "dvc.yaml").write_bytes((ROOT / "dvc.yaml").read_bytes())
+    _save_tiny_diayn(tmp / "data" / "diayn")
+    (tmp / "data" / "collect").mkdir(parents=True)
+    np.savez(tmp / "data" / "collect" / "data.npz", states=np.random.default_rng(0).normal(0, 0.3, (64, 17)))
+    p = copy.deepcopy(PARAMS)
+    p.update(compile=False, device="cpu")
+    p["transfer"].update(TINY, **transfer)
+    p["study"] = dict(STUDY)
+    (tmp / "params.yaml").write_text(yaml.safe_dump(p, sort_keys=False))
+    monkeypatch.chdir(tmp)
+    return tmp
+
+
+def _files(d: Path) -> dict[str, bytes]:
+    """The run files below ``d`` (summaries without timing and record fields)."""
+    out = {}
+    for f in sorted(d.rglob("*")):
+        if f.is_file() and f.parent.name.startswith("seed"):
+            data = f.read_bytes()
+            if f.name == "summary.json":
+                s = {k: v for k, v in json.loads(data).items()
+                     if k not in ("updates_per_s", "wall_seconds", "finished", "unit", "commit", "dtype", "threads",
+                                  "cpu", "cpus", "device", "torch")}
+                data = json.dumps(s, sort_keys=True).encode()
+            out[f.relative_to(d).as_posix()] = data
+    return out
+
+
+@pytest.fixture(scope="module")
+def unit_run(tmp_path_factory):
+    """auto-pst-hch trained once in a tiny project (2 seeds x 3 levels, 3 episodes a run)."""
+    mp = pytest.MonkeyPatch()
+    tmp = _project(tmp_path_factory.mktemp("unit") / "proj", mp)
+    stage = _load("_study_unit", ROOT / "stages" / "study_unit.py")
+    calls = []
+    real = executor.run_shards
+    mp.setattr(executor, "run_shards", lambda jobs, cfg: calls.append([j.runs for j in jobs]) or real(jobs, cfg))
+    threads = torch.get_num_threads()
+    stage.main(["auto-pst-hch"], allow_uncommitted=True)
+    assert torch.get_num_threads() == threads
+    mp.undo()
+    yield tmp, stage, calls
+    mp.undo()
+
+
+def test_a_unit_trains_one_level_at_a_time_and_records_its_machine(unit_run):
+    tmp, _, calls = unit_run
+    unit = tmp / "study" / "runs" / "alpha-auto" / "pst" / "hch"
+    assert len(calls) == 3 and all(len(c) == 1 and len(c[0]) == 2 for c in calls)  # a shard a level, 2 seeds
+    assert [{f"{f}" for f, _, _ in c[0]} for c in calls] == [{"hch"}] * 3
+    summary = json.loads((unit / "summary.json").read_text())
+    assert summary["unit"] == "auto-pst-hch" and len(summary["runs"]) == 6
+    assert summary["transfer_params"] == {"env": "hch", "methods": ["pst"], "seeds": [0, 1], "episodes": 3,
+                                          "shards": 3, "threads": 1}
+    for level in LEVELS:
+        for seed in (0, 1):
+            run = json.loads((unit / level / f"seed{seed}" / "summary.json").read_text())
+            assert run["level"] == level and run["seed"] == seed and run["members"] == 2
+            assert run["dtype"] == "float32" and run["threads"] == 1 and run["device"] == "cpu"
+            assert run["commit"] == "unknown" and run["cpu"] and run["wall_seconds"] > 0  # not a git repo here
+            lines = (unit / level / f"seed{seed}" / "episodes.tsv").read_text().splitlines()
+            assert len(lines) == 1 + 3 and lines[0].split("\t")[-1] == "success"
+    assert summary["wall_seconds"] == pytest.approx(sum(
+        json.loads((unit / lv / "seed0" / "summary.json").read_text())["wall_seconds"] for lv in LEVELS), abs=0.2)
+    assert not list((tmp / "data" / ".checkpoints").glob("*"))  # every level's checkpoint removed
+
+
+def test_a_unit_writes_what_the_transfer_stage_writes_at_its_params(unit_run, tmp_path, monkeypatch):
+    """The unit's runs equal, byte for byte, stages/transfer.py's at the unit's transfer params."""
+    tmp, _, _ = unit_run
+    other = _project(tmp_path / "proj", monkeypatch, env="hch", methods=["pst"], seeds=[0, 1], episodes=3, shards=3,
+                     threads=1)
+    _load("_transfer_stage", ROOT / "stages" / "transfer.py").main("pst")
+    unit = _files(tmp / "study" / "runs" / "alpha-auto" / "pst" / "hch")
+    stage = _files(other / "data" / "transfer" / "pst")
+    assert sorted(unit) == sorted(stage) and len(unit) == 6 * 4
+    for name in unit:
+        assert unit[name] == stage[name], name
+
+
+def test_a_rerun_trains_only_the_missing_level_and_gets_the_same_bytes(unit_run, monkeypatch):
+    import shutil
+
+    tmp, stage, _ = unit_run
+    monkeypatch.chdir(tmp)
+    unit = tmp / "study" / "runs" / "alpha-auto" / "pst" / "hch"
+    before = _files(unit)
+    shutil.rmtree(unit / LEVELS[1])
+    (unit / "summary.json").unlink()
+    calls = []
+    real = executor.run_shards
+    monkeypatch.setattr(executor, "run_shards", lambda jobs, cfg: calls.append(jobs) or real(jobs, cfg))
+    stage.main(["auto-pst-hch"], allow_uncommitted=True)
+    assert len(calls) == 1 and {f"{f}_d{g['d']:g}_h{g['h']:g}" for f, g, _ in calls[0][0].runs} == {LEVELS[1]}
+    assert _files(unit) == before and (unit / "summary.json").exists()
+
+
+def test_declare_writes_a_frozen_stage_per_complete_unit(unit_run, monkeypatch):
+    tmp, stage, _ = unit_run
+    monkeypatch.chdir(tmp)
+    stage.main([], declare=True)
+    spec = yaml.safe_load((tmp / "study" / "dvc.yaml").read_text())["stages"]
+    assert sorted(spec) == ["auto-pst-hch", "tables"]
+    unit = spec["auto-pst-hch"]
+    assert unit["frozen"] is True and unit["wdir"] == ".." and unit["cmd"] == "python stages/study_unit.py auto-pst-hch"
+    assert unit["outs"] == [{"study/runs/alpha-auto/pst/hch": {"cache": False, "persist": True}}]
+    assert {"ist/transfer.py", "ist/sac", "data/skills", "stages/study_unit.py"} <= set(unit["deps"])
+    assert "study" in unit["params"] and "transfer" in unit["params"]
+    assert "study/runs/alpha-auto/pst/hch" in spec["tables"]["deps"] and "frozen" not in spec["tables"]
+    lines = stage.unit_status(stage.load())
+    assert len(lines) == 16 and lines[1].startswith("auto-pst-hch   3/3 levels (complete)")
+    assert lines[0].startswith("auto-ist-hch   0/3 levels")
+
+
+def test_bad_unit_names_and_uncommitted_code_are_refused_before_training(tmp_path, monkeypatch):
+    _project(tmp_path / "proj", monkeypatch)
+    stage = _load("_study_unit2", ROOT / "stages" / "study_unit.py")
+    monkeypatch.setattr(executor, "run_shards", lambda *a: pytest.fail("trained"))
+    with pytest.raises(ParamError, match=r"unknown study unit 'auto-ppo-hch'; allowed: auto-ist-hch, auto-pst-hch"):
+        stage.main(["auto-ist-hch", "auto-ppo-hch"])
+    subprocess.run(["git", "init", "-q"], check=True)
+    (tmp_path / "proj" / "params.yaml").touch()  # untracked: differs from any commit
+    with pytest.raises(ParamError, match=r"the training code differs from the commit .*params\.yaml.*commit it first"):
+        stage.main(["auto-sac-hch"])
+    with pytest.raises(ParamError, match=r"study\.threads must be an integer >= 1, got 0"):
+        p = yaml.safe_load(Path("params.yaml").read_text())
+        p["study"]["threads"] = 0
+        Path("params.yaml").write_text(yaml.safe_dump(p))
+        stage.main(["auto-sac-hch"])
