@@ -2,7 +2,8 @@
 
 Reads the study runs root (default study/runs; layout in ist/study.py) and writes
   reports/study/table.csv      one row per method x level x temperature (DESIGN.md's contract)
-  reports/study/table.md       Table 1's layout: alpha auto beside the paper, then the alpha 0.5 arm, coverage
+  reports/study/differences.csv  IST minus each other method per level x temperature, with its 95 % interval
+  reports/study/table.md       Table 1's layout: alpha auto beside the paper, IST's differences, the alpha 0.5 arm, coverage
   reports/study/metrics.json   flat: <alpha>.<method>.<level>.{success_rate,ci_low,ci_high,mean_return,seeds,episodes}
   reports/study/figures/       return_<alpha>_<family>.png (Fig. 7), success_<alpha>_<family>.png,
                                ist_<level>.{png,gif} (Fig. 8, where the policy, skills and key states exist)
@@ -33,14 +34,18 @@ def main(root: str | Path = "study/runs", out: str | Path = "reports/study", par
     table = study.study_table(runs, n_boot=n_boot)
     caps = {m: study.episode_cap(params["transfer"], m) for m in METHODS}
 
+    diffs = study.differences(runs, n_boot=n_boot)
     write_text(out / "table.csv", table.to_csv(index=False, float_format="%.6g"))
-    write_text(out / "table.md", study.study_markdown(table, levels, expected, runs, caps=caps))
+    write_text(out / "differences.csv", diffs.to_csv(index=False, float_format="%.6g"))
+    write_text(out / "table.md", study.study_markdown(table, levels, expected, runs, caps=caps, diffs=diffs,
+                                                      arm_alpha=params["study"]["arm_alpha"],
+                                                      arm_families=params["study"]["arm_families"]))
     write_json(out / "metrics.json", study.flat_metrics(table))
 
-    alphas = ["auto", study.format_alpha(study.ARM_ALPHA)]
+    arm = study.format_alpha(params["study"]["arm_alpha"])
     with pipeline.output_dir(out / "figures") as fig:
-        for alpha in alphas:
-            fams = FAMILIES if alpha == "auto" else study.ARM_FAMILIES
+        for alpha in ("auto", arm):
+            fams = FAMILIES if alpha == "auto" else params["study"]["arm_families"]
             for fam in fams:
                 fam_levels = [lv for lv in levels if lv.family == fam]
                 ret_png, succ_png = study.figure_files(alpha, fam)

@@ -2,9 +2,9 @@
 
 A unit trains exactly as `stages/transfer.py` would at params.yaml with the unit's transfer params
 in place (ist.study.plan.Unit.transfer_params: the family, the method, `study.seeds`,
-`study.episodes`, `study.threads`, the arm's alpha, one shard a level), one level after another.
-Each level's runs are written as soon as that level is trained, so a unit stopped part way keeps
-(and a rerun skips) its finished levels; a level stopped part way resumes from its checkpoint.
+`study.episodes`, `study.threads`, the arm's alpha, one population of all its runs). A unit stopped
+part way resumes from its checkpoint (data/.checkpoints) when rerun in the same work tree; runs
+already written below the unit's directory are kept (a population's levels are written together).
 
 Output: study/runs/<alpha-a>/<method>/<family>/<level>/seed<s>/{episodes.tsv, eval.tsv, policy.pt,
 summary.json} (each summary with the unit's record: commit, dtype, threads, CPU, device, wall time of
@@ -49,26 +49,28 @@ def train_unit(params: dict, unit: plan.Unit, root: Path = ROOT, log=print) -> P
     unit_dir = root / unit.path
     machine = record.machine_record(up)
     _, jobs = runs.method_jobs(unit.method, up, stage="transfer")
-    for job in jobs:
-        (level,) = {level_name(family, geometry) for family, geometry, _ in job.runs}  # one shard a level
-        if level_done(unit_dir, unit, level):
-            log(f"{unit.name} {level}: done before, kept")
+    for job in jobs:  # one shard (Unit.transfer_params), or a level each where transfer.shards says so
+        levels = sorted({level_name(family, geometry) for family, geometry, _ in job.runs})
+        if all(level_done(unit_dir, unit, lv) for lv in levels):
+            log(f"{unit.name} {', '.join(levels)}: done before, kept")
             continue
-        log(f"{unit.name} {level}: training {len(job.runs)} runs ({unit.episodes} episodes, "
+        log(f"{unit.name} {', '.join(levels)}: training {len(job.runs)} runs ({unit.episodes} episodes, "
             f"{up['transfer']['threads']} threads)")
         start = time.time()
         (rows,) = executor.run_shards([job], up["executor"])
         rec = {"unit": unit.name, **machine, "wall_seconds": round(time.time() - start, 1),
                "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
-        with pipeline.output_dir(unit_dir / level) as tmp:  # the level appears whole, or not at all
-            for (family, geometry, seed), r in zip(job.runs, rows, strict=True):
-                log(runs.progress_line(unit.method, runs.write_run(tmp / f"seed{seed}", unit.method, family,
-                                                                   geometry, seed, r, rec)))
+        for level in levels:
+            with pipeline.output_dir(unit_dir / level) as tmp:  # a level appears whole, or not at all
+                for (family, geometry, seed), r in zip(job.runs, rows, strict=True):
+                    if level_name(family, geometry) == level:
+                        row = runs.write_run(tmp / f"seed{seed}", unit.method, family, geometry, seed, r, rec)
+                        log(runs.progress_line(unit.method, row))
         executor.remove_checkpoints([job])
     levels = [lv.name for lv in unit.levels]
     if all(level_done(unit_dir, unit, lv) for lv in levels):
         rows = [read_json(unit_dir / lv / f"seed{s}" / "summary.json") for lv in levels for s in unit.seeds]
-        wall = sum(read_json(unit_dir / lv / f"seed{unit.seeds[0]}" / "summary.json")["wall_seconds"] for lv in levels)
+        wall = sum(w for _, w in {(r["finished"], r["wall_seconds"]) for r in rows})  # each population once
         write_json(unit_dir / "summary.json", {"unit": unit.name, "method": unit.method, "family": unit.family,
                                                "alpha": unit.alpha, "transfer_params": unit.transfer_params,
                                                "wall_seconds": round(wall, 1), "runs": rows})

@@ -113,6 +113,38 @@ def test_seed_only_bootstrap_of_three_seeds_is_coarse():
 # ------------------------------------------------------------------------------------------ the plan
 
 
+def test_difference_interval_on_known_inputs():
+    """Against a method that never succeeds, the difference's draws are IST's own: the same interval, seed for seed."""
+    ist = [np.array(FLAGS[s]) for s in (0, 1, 2)]
+    zero = [np.zeros(7), np.zeros(4)]
+    assert study.bootstrap_difference_ci(ist, zero, n_boot=5000, seed=3) == study.bootstrap_ci(ist, n_boot=5000, seed=3)
+    # two methods that always (resp. never) succeed: a difference of exactly 1, whatever is drawn
+    assert study.bootstrap_difference_ci([np.ones(5)] * 3, zero, n_boot=500) == (1.0, 1.0)
+    # a method against itself: the interval is symmetric about 0 up to the draws, and holds 0
+    lo, hi = study.bootstrap_difference_ci(ist, ist, n_boot=20000, seed=1)
+    assert lo < 0 < hi and abs(lo + hi) < 0.05
+    assert all(np.isnan(study.bootstrap_difference_ci(ist, [], n_boot=10)))
+
+
+def test_differences_table_and_verdicts(tmp_path, params):
+    """IST (rates 0.5, 1.0, 0.25 over 3 seeds) against SAC (never succeeds) on each HCH level, at alpha auto."""
+    runs = study.load_runs(fake_root(tmp_path))
+    diffs = study.differences(runs, n_boot=2000)
+    assert tuple(diffs.columns) == study.DIFFERENCE_COLUMNS
+    assert len(diffs) == 3 and set(diffs["versus"]) == {"sac"} and set(diffs["alpha"]) == {"auto"}  # 0.5: no SAC
+    assert list(diffs["level"]) == [level_name("hch", g) for g in HCH]
+    assert np.allclose(diffs["difference"], (0.5 + 1.0 + 0.25) / 3)
+    ist0 = [r.success for r in sorted(runs, key=lambda r: r.seed) if r.method == "ist" and r.alpha == "auto"
+            and r.level == diffs["level"][0]]
+    assert (diffs["ci_low"][0], diffs["ci_high"][0]) == study.bootstrap_ci(ist0, n_boot=2000)
+    assert study.verdict(0.1, 0.3) == "IST leads" and study.verdict(-0.3, -0.1) == "IST trails"
+    assert study.verdict(-0.1, 0.2) == "cannot tell"
+    md = study.differences_markdown(diffs, study.study_levels(params)).splitlines()
+    assert [line.split(" | ")[0] for line in md[3:]] == ["| IST − PST", "| IST − PSS", "| IST − SAC"]
+    assert md[5].split(" | ")[1].endswith("IST leads") and md[5].split(" | ")[1].startswith("+58.3 [")
+    assert md[3].count(study.MISSING_CELL) == 9
+
+
 def test_units_cover_the_grid_and_the_arm(params):
     us = study.units(params)
     main = [u for u in us if u.alpha == "auto"]
@@ -128,7 +160,7 @@ def test_units_cover_the_grid_and_the_arm(params):
     assert pss.max_steps == 1000 and pss.path == "alpha-auto/pss/hca" and pss.members == 9
     assert [lv.name for lv in pss.levels] == ["hca_u8", "hca_u13.76", "hca_u19.5"]
     assert next(u for u in us if u.name == "0.5-sac-hch").transfer_params == {
-        "env": "hch", "methods": ["sac"], "seeds": [0, 1, 2], "episodes": 150, "shards": 3, "threads": 1, "alpha": 0.5}
+        "env": "hch", "methods": ["sac"], "seeds": [0, 1, 2], "episodes": 150, "shards": 1, "threads": 1, "alpha": 0.5}
 
 
 def test_estimate_minutes_on_known_numbers(params):
@@ -294,7 +326,9 @@ def test_stage_end_to_end(tmp_path):
     assert tuple(table.columns) == study.TABLE_COLUMNS and len(table) == 7
     assert set(table["alpha"]) == {"auto", "0.5"}
     md = (out / "table.md").read_text()
-    assert "| *IST, paper* |" in md and "Units not run yet" in md
+    assert "| *IST, paper* |" in md and "Units not run yet" in md and "| IST − SAC | +58.3 [" in md
+    diffs = pd.read_csv(out / "differences.csv", dtype={"alpha": str})
+    assert tuple(diffs.columns) == study.DIFFERENCE_COLUMNS and len(diffs) == 3
     metrics = json.loads((out / "metrics.json").read_text())
     assert all(isinstance(v, (int, float)) for v in metrics.values()) and len(metrics) == 7 * 6
     figs = sorted(f.name for f in (out / "figures").iterdir())

@@ -84,32 +84,31 @@ def unit_run(tmp_path_factory):
     mp.undo()
 
 
-def test_a_unit_trains_one_level_at_a_time_and_records_its_machine(unit_run):
+def test_a_unit_trains_as_one_population_and_records_its_machine(unit_run):
     tmp, _, calls = unit_run
     unit = tmp / "study" / "runs" / "alpha-auto" / "pst" / "hch"
-    assert len(calls) == 3 and all(len(c) == 1 and len(c[0]) == 2 for c in calls)  # a shard a level, 2 seeds
-    assert [{f"{f}" for f, _, _ in c[0]} for c in calls] == [{"hch"}] * 3
+    assert len(calls) == 1 and len(calls[0]) == 1 and len(calls[0][0]) == 6  # one shard: 3 levels x 2 seeds
     summary = json.loads((unit / "summary.json").read_text())
     assert summary["unit"] == "auto-pst-hch" and len(summary["runs"]) == 6
     assert summary["transfer_params"] == {"env": "hch", "methods": ["pst"], "seeds": [0, 1], "episodes": 3,
-                                          "shards": 3, "threads": 1}
+                                          "shards": 1, "threads": 1}
     for level in LEVELS:
         for seed in (0, 1):
             run = json.loads((unit / level / f"seed{seed}" / "summary.json").read_text())
-            assert run["level"] == level and run["seed"] == seed and run["members"] == 2
+            assert run["level"] == level and run["seed"] == seed and run["members"] == 6
             assert run["dtype"] == "float32" and run["threads"] == 1 and run["device"] == "cpu"
             assert run["commit"] == "unknown" and run["cpu"] and run["wall_seconds"] > 0  # not a git repo here
             lines = (unit / level / f"seed{seed}" / "episodes.tsv").read_text().splitlines()
             assert len(lines) == 1 + 3 and lines[0].split("\t")[-1] == "success"
-    assert summary["wall_seconds"] == pytest.approx(sum(
-        json.loads((unit / lv / "seed0" / "summary.json").read_text())["wall_seconds"] for lv in LEVELS), abs=0.2)
+    assert summary["wall_seconds"] == json.loads((unit / LEVELS[0] / "seed0" / "summary.json").read_text())[
+        "wall_seconds"]  # one population: its wall time once
     assert not list((tmp / "data" / ".checkpoints").glob("*"))  # every level's checkpoint removed
 
 
 def test_a_unit_writes_what_the_transfer_stage_writes_at_its_params(unit_run, tmp_path, monkeypatch):
     """The unit's runs equal, byte for byte, stages/transfer.py's at the unit's transfer params."""
     tmp, _, _ = unit_run
-    other = _project(tmp_path / "proj", monkeypatch, env="hch", methods=["pst"], seeds=[0, 1], episodes=3, shards=3,
+    other = _project(tmp_path / "proj", monkeypatch, env="hch", methods=["pst"], seeds=[0, 1], episodes=3, shards=1,
                      threads=1)
     _load("_transfer_stage", ROOT / "stages" / "transfer.py").main("pst")
     unit = _files(tmp / "study" / "runs" / "alpha-auto" / "pst" / "hch")
@@ -119,21 +118,23 @@ def test_a_unit_writes_what_the_transfer_stage_writes_at_its_params(unit_run, tm
         assert unit[name] == stage[name], name
 
 
-def test_a_rerun_trains_only_the_missing_level_and_gets_the_same_bytes(unit_run, monkeypatch):
+def test_a_rerun_keeps_a_complete_unit_and_retrains_a_missing_level_to_the_same_bytes(unit_run, monkeypatch):
+    """Levels on disk are kept; with one missing, the population trains again and rewrites it to the same bytes."""
     import shutil
 
     tmp, stage, _ = unit_run
     monkeypatch.chdir(tmp)
     unit = tmp / "study" / "runs" / "alpha-auto" / "pst" / "hch"
     before = _files(unit)
-    shutil.rmtree(unit / LEVELS[1])
-    (unit / "summary.json").unlink()
     calls = []
     real = executor.run_shards
     monkeypatch.setattr(executor, "run_shards", lambda jobs, cfg: calls.append(jobs) or real(jobs, cfg))
     stage.main(["auto-pst-hch"], allow_uncommitted=True)
-    assert len(calls) == 1 and {f"{f}_d{g['d']:g}_h{g['h']:g}" for f, g, _ in calls[0][0].runs} == {LEVELS[1]}
-    assert _files(unit) == before and (unit / "summary.json").exists()
+    assert calls == []  # complete: nothing trains
+    shutil.rmtree(unit / LEVELS[1])
+    (unit / "summary.json").unlink()
+    stage.main(["auto-pst-hch"], allow_uncommitted=True)
+    assert len(calls) == 1 and _files(unit) == before and (unit / "summary.json").exists()
 
 
 def test_declare_writes_a_frozen_stage_per_complete_unit(unit_run, monkeypatch):

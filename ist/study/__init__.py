@@ -63,13 +63,14 @@ success rate, not about the final policy.
 """
 
 from ist.params import FAMILIES, METHODS  # noqa: F401
-from ist.study.bootstrap import CI_LEVEL, N_BOOT, bootstrap_ci  # noqa: F401
+from ist.study.bootstrap import CI_LEVEL, N_BOOT, bootstrap_ci, bootstrap_difference_ci  # noqa: F401
 from ist.study.figures import figure_files, plot_curves  # noqa: F401
 from ist.study.frames import render_ist_frames  # noqa: F401
 from ist.study.load import Run, load_runs  # noqa: F401
 from ist.study.plan import (ARM_ALPHA, ARM_FAMILIES, MEASURED_MEMBER_STEPS_PER_S, STUDY_EPISODES,  # noqa: F401
                             STUDY_SEEDS, Level, Unit, alpha_dir, episode_cap, estimate_minutes, format_alpha,
                             study_levels, units)
-from ist.study.tables import (BOOTSTRAP_SENTENCE, MISSING_CELL, PAPER_EPISODES, PAPER_TABLE1,  # noqa: F401
-                              TABLE_COLUMNS, beside_paper_markdown, cell_text, coverage, flat_metrics, paper_cell,
-                              study_markdown, study_table, table_markdown)
+from ist.study.tables import (BOOTSTRAP_SENTENCE, DIFFERENCE_COLUMNS, MISSING_CELL, PAPER_EPISODES,  # noqa: F401
+                              PAPER_TABLE1, TABLE_COLUMNS, beside_paper_markdown, cell_text, coverage, differences,
+                              differences_markdown, flat_metrics, paper_cell, study_markdown, study_table,
+                              table_markdown, verdict)

@@ -64,9 +64,10 @@ def study_levels(params: Mapping[str, Any], families: Sequence[str] = FAMILIES) 
 class Unit:
     """One study unit: one method on the levels of one family, all seeds.
 
-    It trains as the transfer stage would with :attr:`transfer_params` in place: one population a
-    level (its seeds; ``transfer.shards`` = the levels), one level after another, with
-    ``threads`` torch threads, so a unit's levels can be trained, and committed, one at a time.
+    It trains as the transfer stage would with :attr:`transfer_params` in place: one population of
+    all its runs (levels x seeds, ``transfer.shards: 1``) with ``threads`` torch threads. One
+    population of 9 rather than one of 3 a level: a population step's fixed costs (the Python loop,
+    the compiled update's launch) are shared by more members (README: 2x the member-steps per second).
 
     ``name`` (e.g. ``auto-ist-hch``, ``0.5-pss-hch``) is unique in the study; ``path`` is the unit's
     directory relative to the runs root (``alpha-auto/ist/hch``). ``max_steps`` is the method's
@@ -99,7 +100,7 @@ class Unit:
     def transfer_params(self) -> dict[str, Any]:
         """The ``transfer`` params that differ from the defaults in this unit (for ``dvc exp run -S``)."""
         out: dict[str, Any] = {"env": self.family, "methods": [self.method], "seeds": list(self.seeds),
-                               "episodes": self.episodes, "shards": len(self.levels), "threads": self.threads}
+                               "episodes": self.episodes, "shards": 1, "threads": self.threads}
         if self.alpha != "auto":
             out["alpha"] = float(self.alpha)
         return out

@@ -9,7 +9,7 @@ import pandas as pd
 
 from ist.params import FAMILIES, METHODS
 from ist.report import FAMILY_LABELS, METHOD_LABELS
-from ist.study.bootstrap import CI_LEVEL, N_BOOT, bootstrap_ci
+from ist.study.bootstrap import CI_LEVEL, N_BOOT, bootstrap_ci, bootstrap_difference_ci
 from ist.study.load import Run
 from ist.study.plan import ARM_ALPHA, ARM_FAMILIES, Level, Unit, format_alpha
 
@@ -78,6 +78,61 @@ def study_table(runs: Iterable[Run], *, n_boot: int = N_BOOT, seed: int = 0, lev
     return df[list(TABLE_COLUMNS)]
 
 
+#: ``reports/study/differences.csv``'s columns (DESIGN.md's contract), in this order.
+DIFFERENCE_COLUMNS = ("family", "level", "alpha", "versus", "difference", "ci_low", "ci_high")
+
+
+def differences(runs: Iterable[Run], *, n_boot: int = N_BOOT, seed: int = 0, level: float = CI_LEVEL,
+                resample: str = "seeds+episodes", reference: str = "ist") -> pd.DataFrame:
+    """``reports/study/differences.csv``: ``reference`` (IST) against each other method, per level and temperature.
+
+    ``difference`` is the reference's success rate minus ``versus``'s (each the mean over its seeds
+    of the run's successful / all training episodes, as in :func:`study_table`); ``ci_low``,
+    ``ci_high`` its interval from the same two-level bootstrap, each method's seeds and episodes
+    resampled on their own (:func:`ist.study.bootstrap.bootstrap_difference_ci`). A row only where
+    both methods have runs. Ordered as the table: temperature, family and level, then method.
+    """
+    cells: dict[tuple, list[Run]] = {}
+    for r in runs:
+        cells.setdefault((r.alpha, r.level, r.method), []).append(r)
+    rows = []
+    for (alpha, lvl, method), rs in cells.items():
+        ref = cells.get((alpha, lvl, reference))
+        if method == reference or not ref:
+            continue
+        ref, rs = sorted(ref, key=lambda r: r.seed), sorted(rs, key=lambda r: r.seed)
+        lo, hi = bootstrap_difference_ci([r.success for r in ref], [r.success for r in rs], level=level,
+                                         n_boot=n_boot, seed=seed, resample=resample)
+        rows.append({"family": rs[0].family, "level": lvl, "alpha": alpha, "versus": method,
+                     "difference": float(np.mean([r.success_rate for r in ref]) - np.mean([r.success_rate for r in rs])),
+                     "ci_low": lo, "ci_high": hi, "_key": (_alpha_key(alpha), _level_key(rs[0]), _method_key(method))})
+    if not rows:
+        return pd.DataFrame({c: pd.Series(dtype=object) for c in DIFFERENCE_COLUMNS})
+    df = pd.DataFrame(rows).sort_values("_key", kind="stable").drop(columns="_key").reset_index(drop=True)
+    return df[list(DIFFERENCE_COLUMNS)]
+
+
+def verdict(ci_low: float, ci_high: float, reference: str = "IST") -> str:
+    """What an interval of a difference says: ``IST leads`` (above 0), ``IST trails`` (below 0), ``cannot tell``."""
+    if ci_low > 0:
+        return f"{reference} leads"
+    if ci_high < 0:
+        return f"{reference} trails"
+    return "cannot tell"
+
+
+def differences_markdown(diffs: pd.DataFrame, levels: Sequence[Level], *, alpha: str = "auto") -> str:
+    """IST minus each other method in percentage points, ``+12.3 [4.0, 20.1]`` and the verdict, one row a method."""
+    alpha = format_alpha(alpha)
+    sub = diffs[diffs["alpha"] == alpha] if len(diffs) else diffs
+    cells = {(r.versus, r.level): f"{100 * r.difference:+.1f} [{100 * r.ci_low:+.1f}, {100 * r.ci_high:+.1f}] "
+             f"{verdict(r.ci_low, r.ci_high)}" for r in sub.itertuples(index=False)}
+    rows = [f"| IST − {METHOD_LABELS.get(m, m)} | " + " | ".join(cells.get((m, lv.name), MISSING_CELL)
+                                                                for lv in levels) + " |"
+            for m in METHODS if m != "ist"]
+    return "\n".join(_header(levels) + rows) + "\n"
+
+
 def flat_metrics(table: pd.DataFrame) -> dict[str, float]:
     """Flat DVC metrics of the table: ``<alpha>.<method>.<level>.<key>`` (e.g. ``auto.ist.hch_d2.2_h0.3.success_rate``).
 
@@ -108,7 +163,7 @@ def _cells(table: pd.DataFrame, alpha: str) -> dict[tuple[str, str], str]:
     return {(r.method, r.level): cell_text(r.success_rate, r.ci_low, r.ci_high) for r in sub.itertuples(index=False)}
 
 
-MISSING_CELL = "not run"
+MISSING_CELL = "not run yet"
 
 
 def table_markdown(table: pd.DataFrame, levels: Sequence[Level], *, alpha: str = "auto",
@@ -159,7 +214,7 @@ BOOTSTRAP_SENTENCE = (
 
 def study_markdown(table: pd.DataFrame, levels: Sequence[Level], expected: Sequence[Unit], runs: Sequence[Run],
                    *, caps: Mapping[str, int], arm_alpha: Any = ARM_ALPHA,
-                   arm_families: Sequence[str] = ARM_FAMILIES) -> str:
+                   arm_families: Sequence[str] = ARM_FAMILIES, diffs: pd.DataFrame | None = None) -> str:
     """``reports/study/table.md``: the main block (``alpha: auto``), the arm's block, and what is missing."""
     seeds = sorted({s for u in expected for s in u.seeds})
     episodes = sorted({u.episodes for u in expected})
@@ -180,6 +235,16 @@ def study_markdown(table: pd.DataFrame, levels: Sequence[Level], expected: Seque
         "",
         table_markdown(table, [lv for lv in levels if lv.family in arm_families], alpha=arm),
     ]
+    if diffs is not None:
+        parts += [
+            "## IST against each method (differences.csv)",
+            "",
+            "IST's success rate minus the other method's, in percentage points, with its 95 % interval from the same "
+            "bootstrap (each method's seeds and episodes resampled on their own): `IST leads` where the interval lies "
+            "above 0, `IST trails` where it lies below, `cannot tell` where it holds 0.",
+            "",
+            differences_markdown(diffs, levels, alpha="auto"),
+        ]
     cov = coverage(expected, runs)
     missing = [u.name for u, n in cov if n == 0]
     partial = [f"{u.name} ({n} of {u.members} runs)" for u, n in cov if 0 < n < u.members]
