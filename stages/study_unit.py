@@ -103,7 +103,15 @@ def study_dvc_yaml(params: dict, root: Path = ROOT) -> str:
                  *[f"{root}/{u.path}" for u in done], "data/skills", "data/collect"],
         "params": ["study", "envs", "transfer.max_steps", "transfer.eval_episodes", "transfer.input_clip",
                    "transfer.skill_obs"],
-        "outs": [{"reports/study": {"cache": False, "persist": True}}]}
+        "outs": [{f"reports/study/{f}": {"cache": False}} for f in ("table.csv", "differences.csv", "table.md")]
+        + [{"reports/study/figures": {"cache": False, "persist": True}}],
+        "metrics": [{"reports/study/metrics.json": {"cache": False}}]}
+    stages["skills_alone"] = {
+        "wdir": "..", "cmd": "python stages/study_skills.py",
+        "deps": ["stages/study_skills.py", "ist/study/skills_alone.py", "ist/transfer.py", "ist/envs.py",
+                 "ist/source.py", "ist/distill.py", "ist/diayn.py", "data/diayn", "data/skills", "data/collect"],
+        "params": ["envs", "transfer.max_steps", "transfer.input_clip", "transfer.skill_obs"],
+        "outs": [{"reports/study/skills_alone.csv": {"cache": False}}, {"reports/study/skills_alone.md": {"cache": False}}]}
     head = ("# The study (README, 'The study'): one frozen stage per finished unit, its runs in git; written by\n"
             "# `python stages/study_unit.py --declare`. `dvc repro study/dvc.yaml:tables` redraws the reports;\n"
             "# the default `dvc repro` (dvc.yaml) never runs a unit.\n")

@@ -336,3 +336,42 @@ def test_stage_end_to_end(tmp_path):
                           + ["return_0.5_hch.png", "success_0.5_hch.png"])
     assert "Fig. 8 hch_d3.2_h0.35: skipped" in p.stdout
     assert not list((out).glob(".*"))  # no temporary files left
+
+
+def test_skills_alone_holds_each_skill_for_the_whole_episode(tmp_path, params):
+    """A skill held alone: the env steps with exactly that skill's action (its mean here) at every step."""
+    import copy
+
+    import torch
+
+    from ist import envs, transfer
+    from ist.distill import SkillNet, save_skill_net
+    from ist.io import save_npz
+    from ist.study import skills_alone as sa
+    from test_executor import _save_tiny_diayn
+
+    torch.manual_seed(0)
+    (tmp_path / "skills").mkdir()
+    save_skill_net(tmp_path / "skills" / "skills.pt", SkillNet(17, 3, 6, [16]))
+    _save_tiny_diayn(tmp_path / "diayn", n_skills=6)
+    save_npz(tmp_path / "data.npz", states=np.random.default_rng(0).normal(0, 0.2, (200, 17)))
+    p = copy.deepcopy(params)
+    p["transfer"]["max_steps"] = {"ist": 15, "pst": 15, "pss": 15, "sac": 15}
+    rows = sa.skills_alone(p, skills_dir=tmp_path / "skills", diayn_dir=tmp_path / "diayn",
+                           collect_npz=tmp_path / "data.npz", episodes=2)
+    assert len(rows) == (6 + 3) * 9 and set(rows[0]) == set(sa.COLUMNS) | {"geometry"}
+    # the independent skill 2 on HCU h=0.3 at its mean, stepped by hand: the same final torso x
+    row = next(r for r in rows if r["skills"] == "independent" and r["skill"] == 2 and r["level"] == "hcu_h0.3")
+    inputs = transfer.source_state_bound(tmp_path / "data.npz", p["transfer"]["input_clip"])
+    skills = transfer.load_skills("ist", inputs=inputs, skills_dir=tmp_path / "skills")
+    env = envs.make("hcu", max_steps=15, h=0.3)
+    obs, _ = env.reset(seed=0)
+    for _ in range(15):
+        a = skills(envs.skill_observation(obs, p["transfer"]["skill_obs"])[None])["actions"][0, 2]
+        obs, _, terminated, truncated, _ = env.step(a)
+        if terminated or truncated:
+            break
+    assert row["mean_skill_final_x"] == pytest.approx(float(env.unwrapped.data.qpos[0]), abs=1e-9)
+    env.close()
+    md = sa.skills_alone_markdown(rows, {}).splitlines()
+    assert md[0].startswith("**Primitive skills**") and len([m for m in md if m.startswith("| ")]) == 2 * 1 + 6 + 3

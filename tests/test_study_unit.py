@@ -142,7 +142,7 @@ def test_declare_writes_a_frozen_stage_per_complete_unit(unit_run, monkeypatch):
     monkeypatch.chdir(tmp)
     stage.main([], declare=True)
     spec = yaml.safe_load((tmp / "study" / "dvc.yaml").read_text())["stages"]
-    assert sorted(spec) == ["auto-pst-hch", "tables"]
+    assert sorted(spec) == ["auto-pst-hch", "skills_alone", "tables"]
     unit = spec["auto-pst-hch"]
     assert unit["frozen"] is True and unit["wdir"] == ".." and unit["cmd"] == "python stages/study_unit.py auto-pst-hch"
     assert unit["outs"] == [{"study/runs/alpha-auto/pst/hch": {"cache": False, "persist": True}}]
