@@ -83,7 +83,7 @@ transfer:          # Sec. 5-6: IST, PST, PSS and SAC on the target envs (Table 1
   threads: 2             # torch threads every shard trains with, on either executor (tracked: float sums round
                          # differently with the thread count). 2 keeps the default local run (one shard, shards run one
                          # after another) on both cores of a 2-core CPU; 1 is for shards side by side (Ray, or two study
-                         # units at once): 2 shards x 1 thread ran 1.12x one shard x 2 threads without AMX, 0.99x with it
+                         # units at once): 2 shards x 1 thread ran 1.12x one shard x 2 threads without AMX, 1.16x with it
   gifs: true             # Fig. 8: GIF and frame strip of the final IST policy per level
 
 executor:          # where the transfer shards run. Not a stage param: it changes no result (threads: transfer.threads)

@@ -1,0 +1,310 @@
+"""The README and docs/ stay true: their params, paths and links exist, and the README stays a front page.
+
+What is checked, in README.md and every docs/*.md:
+
+* every ``-S key=value`` (or ``--set-param``) of a command is applied, with the other ``-S`` of the
+  same command, to params.yaml and must pass ``ist.params.validate`` (a placeholder value such as
+  ``N`` only needs its key to exist);
+* every params key in backticks (``transfer.episodes``, ``executor.num_cpus: auto``) whose first part
+  is a params group is a key of ``ist.params.SCHEMA``;
+* every repository path in backticks, in a code block or in a markdown link exists (``<x>`` and
+  ``*`` match anything, ``{a,b}`` expands); a ``#anchor`` into a markdown page names one of its
+  headings; a ``path::test_name`` names a function of that file; paths that stages generate are
+  allowed by :data:`GENERATED`;
+* every page of docs/ is linked from the README, every page says first what it is for, and the
+  README is at most :data:`MAX_README_LINES` lines.
+"""
+
+from __future__ import annotations
+
+import copy
+import glob
+import re
+from pathlib import Path
+
+import pytest
+import yaml
+
+from ist import params as ist_params
+
+ROOT = Path(__file__).resolve().parents[1]
+README = ROOT / "README.md"
+DOCS = sorted((ROOT / "docs").glob("*.md"))
+MAX_README_LINES = 220
+
+# Paths the docs may name that are not in a fresh clone: each is written by a command the docs give.
+GENERATED = {
+    "data/": "DVC stage outputs (only data/diayn is in git); `dvc repro` writes the rest",
+    "study/": "the study's runs and study/dvc.yaml, written by stages/study_unit.py",
+    "reports/study/": "the study's tables and figures, written by stages/study_tables.py",
+    "dvc_plots/": "written by `dvc plots show` / `dvc plots diff`",
+    ".venv/": "the virtual environment .ci/install creates",
+}
+# Keys the docs name as removed: they must not come back into SCHEMA unnoticed.
+REMOVED_KEYS = {"distill.input_clip": "replaced by transfer.input_clip"}
+# Tokens that look like paths and are not: Gymnasium ids of the target envs.
+NOT_PATHS = re.compile(r"^ist/HalfCheetah\w+-v\d+$")
+EXTENSIONS = ("py", "md", "yaml", "yml", "lock", "toml", "json", "tsv", "csv", "png", "gif", "pt", "npz", "txt")
+GROUPS = [k for k, v in ist_params.SCHEMA.items() if isinstance(v, dict) or k == "envs"]
+PLACEHOLDER = re.compile(r"^(?:[A-Z]|[A-Z_]+|<[^>]*>|\.\.\.|…)$")
+
+FENCE = re.compile(r"^```[^\n]*\n(.*?)^```", re.S | re.M)
+INLINE = re.compile(r"(?<!`)`([^`]+)`(?!`)")
+LINK = re.compile(r"!?\[(?:[^\]\\]|\\.)*\]\(([^)\s]+)(?:\s+\"[^\"]*\")?\)")
+SET = re.compile(r"(?:-S|--set-param)\s+(?:'([^']*)'|\"([^\"]*)\"|(\S+))")
+KEY = re.compile(rf"(?<![\w./\-@])((?:{'|'.join(GROUPS)})(?:\.[A-Za-z_]\w*)+)")
+
+
+# --- parsing ------------------------------------------------------------------------------------
+
+def split_code(text: str) -> tuple[list[str], list[str], str]:
+    """(the fenced blocks, the inline code spans, the prose with both removed)."""
+    blocks = FENCE.findall(text)
+    rest = FENCE.sub("\n", text)
+    spans = [s.replace("\n", " ") for s in INLINE.findall(rest)]
+    prose = INLINE.sub(" ", rest)
+    return blocks, spans, prose
+
+
+def commands(text: str) -> list[str]:
+    """Every command line: each line of a code block (backslash continuations joined) and each code span."""
+    blocks, spans, _ = split_code(text)
+    lines = [ln for b in blocks for ln in b.replace("\\\n", " ").splitlines()]
+    return [c.split(" # ", 1)[0] for c in lines + spans]
+
+
+def slug(heading: str) -> str:
+    """GitHub's anchor of a heading: lower case, markup and punctuation dropped, spaces to hyphens."""
+    text = re.sub(r"[`*_]|\[([^\]]*)\]\([^)]*\)", lambda m: m.group(1) or "", heading.strip()).lower()
+    return re.sub(r"[^\w\- ]", "", text).replace(" ", "-")
+
+
+def anchors(md: Path) -> set[str]:
+    out: set[str] = set()
+    text = FENCE.sub("", md.read_text())
+    for line in text.splitlines():
+        m = re.match(r"^#{1,6}\s+(.*?)\s*#*\s*$", line)
+        if m:
+            base, n = slug(m.group(1)), 0
+            while (s := base if n == 0 else f"{base}-{n}") in out:
+                n += 1
+            out.add(s)
+    return out
+
+
+# --- the checks: each returns a list of problems, empty when the text is true ------------------
+
+def check_set_params(text: str, base: dict) -> list[str]:
+    problems = []
+    for cmd in commands(text):
+        sets = [next(g for g in m.groups() if g is not None) for m in SET.finditer(cmd)]
+        if not sets:
+            continue
+        p = copy.deepcopy(base)
+        for s in sets:
+            key, eq, value = s.partition("=")
+            if not eq or not re.fullmatch(r"[A-Za-z_]\w*(?:\.[A-Za-z_]\w*)*", key):
+                problems.append(f"-S {s!r}: not key=value ({cmd.strip()})")
+                continue
+            if not schema_has(key):
+                problems.append(f"-S {key}: not a key of ist.params.SCHEMA ({cmd.strip()})")
+                continue
+            if PLACEHOLDER.match(value):
+                continue  # a placeholder (N, <n>, ...): the key is known, the value is the reader's
+            *groups, leaf = key.split(".")
+            d = p
+            for part in groups:
+                d = d[part]
+            d[leaf] = yaml.safe_load(value)
+        try:
+            ist_params.validate(p)
+        except ist_params.ParamError as e:
+            problems.append(f"{cmd.strip()}: {e}")
+    return problems
+
+
+def schema_has(key: str) -> bool:
+    """``key`` (dotted) names a params key: a group's key, an ``envs.<family>.levels``, a ``max_steps.<method>``."""
+    parts = key.split(".")
+    if parts[0] == "envs":
+        return len(parts) <= 3 and (len(parts) == 1 or parts[1] in ist_params.FAMILIES) \
+            and (len(parts) < 3 or parts[2] == "levels")
+    node = ist_params.SCHEMA
+    for i, part in enumerate(parts):
+        if not isinstance(node, dict) or part not in node:
+            return (i == 2 and parts[1] == "max_steps" and part in ist_params.METHODS) and len(parts) == 3
+        node = node[part]
+    return True
+
+
+def check_keys(text: str) -> list[str]:
+    blocks, spans, _ = split_code(text)
+    problems = []
+    for code in blocks + spans:
+        for m in KEY.finditer(code):
+            key = re.sub(r"\[\d+\]$", "", m.group(1))
+            if key.rsplit(".", 1)[-1] in EXTENSIONS:
+                continue  # a file name (envs.png, transfer.py), not a key
+            if key in REMOVED_KEYS:
+                continue
+            if not schema_has(key):
+                problems.append(f"`{key}` is not a key of ist.params.SCHEMA")
+    return problems
+
+
+def expand(path: str) -> list[str]:
+    """``reports/table.{md,csv}`` -> both; ``seed<s>`` and ``…`` -> glob wildcards."""
+    m = re.search(r"\{([^{}]*,[^{}]*)\}", path)
+    if m:
+        return [q for alt in m.group(1).split(",") for q in expand(path[:m.start()] + alt + path[m.end():])]
+    return [re.sub(r"<[^>]*>|…|\.\.\.", "*", path)]
+
+
+def generated(path: str) -> bool:
+    return any(path == g.rstrip("/") or path.startswith(g) for g in GENERATED)
+
+
+def path_problem(path: str, base: Path) -> str | None:
+    """Why ``path`` (relative to ``base``) does not name something in the repository, or None."""
+    path, _, test_name = path.partition("::")
+    path, _, anchor = path.partition("#")
+    if not path:
+        target = None
+    else:
+        full = (base / path).resolve()
+        try:
+            rel = full.relative_to(ROOT).as_posix()
+        except ValueError:
+            return f"{path}: outside the repository"
+        if generated(rel + ("/" if path.endswith("/") else "")):
+            return None
+        matches = [Path(q) for pat in expand(str(full)) for q in glob.glob(pat)]
+        if not matches:
+            return f"{path}: no such file or directory"
+        target = matches[0]
+        if test_name and f"def {test_name}(" not in target.read_text():
+            return f"{path}::{test_name}: no such test function"
+    if anchor:
+        md = target if target is not None else base
+        if md.suffix == ".md" and anchor not in anchors(md):
+            return f"{path}#{anchor}: no such heading in {md.relative_to(ROOT)}"
+    return None
+
+
+def path_tokens(code: str) -> list[str]:
+    """The tokens of a code span or block that name repository paths."""
+    top = {p.name for p in ROOT.iterdir()} | {g.split("/")[0] for g in GENERATED}
+    out = []
+    for tok in re.split(r"[\s()\"'`=;]+", code):
+        tok = tok.lstrip("[").rstrip(",.:;]")  # not a leading "." (.ci/install)
+        if not tok or tok.startswith(("/", "~", "$", "-", "http")) or NOT_PATHS.match(tok):
+            continue
+        if "::" not in tok and ":" in tok:
+            tok = tok.split(":", 1)[0]  # study/dvc.yaml:tables names a stage of that file
+        first = tok.split("/", 1)[0]
+        has_ext = re.search(rf"\.(?:{'|'.join(EXTENSIONS)})(?:::\w+)?$", tok) is not None
+        if "/" in tok and (first in top or has_ext) or tok in top:
+            out.append(tok)
+    return out
+
+
+def check_paths(text: str, md: Path) -> list[str]:
+    blocks, spans, prose = split_code(text)
+    problems = []
+    for code in blocks + spans:
+        for tok in path_tokens(code):
+            problem = path_problem(tok, ROOT)
+            if problem:
+                problems.append(f"`{tok}`: {problem}")
+    for target in LINK.findall(prose):
+        if re.match(r"^[a-z]+:", target):
+            continue  # http:, https:, mailto:
+        problem = path_problem(target, md.parent if target.split("#")[0] else md)
+        if problem:
+            problems.append(f"link ({target}): {problem}")
+    return problems
+
+
+def check_index(readme_text: str, pages: list[Path]) -> list[str]:
+    _, _, prose = split_code(readme_text)
+    linked = {(ROOT / t.split("#")[0]).resolve() for t in LINK.findall(prose) if not re.match(r"^[a-z]+:", t)}
+    return [f"{p.relative_to(ROOT)} is not linked from the README" for p in pages if p.resolve() not in linked]
+
+
+# --- the tests ----------------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def base_params() -> dict:
+    with open(ROOT / "params.yaml") as f:
+        return yaml.safe_load(f)
+
+
+PAGES = [README, *DOCS]
+IDS = [p.relative_to(ROOT).as_posix() for p in PAGES]
+
+
+def test_there_is_a_manual():
+    assert len(DOCS) >= 5, [p.name for p in DOCS]
+
+
+@pytest.mark.parametrize("page", PAGES, ids=IDS)
+def test_every_set_param_is_accepted_by_ist_params(page: Path, base_params: dict):
+    assert check_set_params(page.read_text(), base_params) == []
+
+
+@pytest.mark.parametrize("page", PAGES, ids=IDS)
+def test_every_params_key_named_is_a_key_of_the_schema(page: Path):
+    assert check_keys(page.read_text()) == []
+
+
+@pytest.mark.parametrize("page", PAGES, ids=IDS)
+def test_every_path_and_link_exists(page: Path):
+    assert check_paths(page.read_text(), page) == []
+
+
+def test_every_docs_page_is_linked_from_the_readme():
+    assert check_index(README.read_text(), DOCS) == []
+
+
+def test_every_docs_page_says_first_what_it_is_for():
+    for page in DOCS:
+        lines = [ln for ln in page.read_text().splitlines() if ln.strip()]
+        assert lines[0].startswith("# ") and lines[1].startswith("**What this page is for.**"), page.name
+
+
+def test_the_readme_is_a_front_page():
+    assert len(README.read_text().splitlines()) <= MAX_README_LINES
+
+
+def test_removed_keys_are_gone_from_the_schema():
+    for key in REMOVED_KEYS:
+        assert not schema_has(key), key
+
+
+def test_the_checks_catch_what_they_are_for(base_params: dict, tmp_path: Path):
+    """A made-up page with a bad key, a bad value, a missing path, a broken link and an unlinked page."""
+    bad = (
+        "Run `dvc exp run -S transfer.episodez=3` or\n\n"
+        "```bash\ndvc exp run -S transfer.threads=0 -S 'transfer.seeds=[0,1]'\n```\n\n"
+        "See `pretrain.no_such_key`, `stages/no_such_stage.py`, [a page](docs/no-such-page.md),\n"
+        "[a section](docs/pipeline.md#no-such-heading) and `tests/test_docs.py::test_no_such_test`.\n"
+    )
+    set_problems = check_set_params(bad, base_params)
+    assert any("transfer.episodez" in p for p in set_problems), set_problems
+    assert any("transfer.threads" in p for p in set_problems), set_problems
+    assert set(check_keys(bad)) == {"`transfer.episodez` is not a key of ist.params.SCHEMA",
+                                    "`pretrain.no_such_key` is not a key of ist.params.SCHEMA"}
+    path_problems = check_paths(bad, README)
+    for needle in ("stages/no_such_stage.py", "docs/no-such-page.md", "#no-such-heading", "test_no_such_test"):
+        assert any(needle in p for p in path_problems), (needle, path_problems)
+    assert check_index("[pipeline](docs/pipeline.md)", [ROOT / "docs" / "pipeline.md", ROOT / "docs" / "x.md"]) \
+        == ["docs/x.md is not linked from the README"]
+
+    good = (
+        "`dvc exp run -S transfer.env=all -S transfer.shards=N` and `transfer.max_steps.pss`,\n"
+        "`envs.hcu.levels[0]`, `reports/table.{md,csv}`, `data/transfer/<method>/`, `ist/HalfCheetahHurdle-v0`,\n"
+        "[the stages](docs/pipeline.md#the-stages), `tests/test_docs.py::test_the_readme_is_a_front_page`.\n"
+    )
+    assert check_set_params(good, base_params) == []
+    assert check_keys(good) == []
+    assert check_paths(good, README) == []
