@@ -169,3 +169,33 @@ def test_bad_unit_names_and_uncommitted_code_are_refused_before_training(tmp_pat
         p["study"]["threads"] = 0
         Path("params.yaml").write_text(yaml.safe_dump(p))
         stage.main(["auto-sac-hch"])
+
+
+def test_a_declared_unit_is_frozen_and_up_to_date_in_dvc(unit_run, monkeypatch):
+    """dvc commit records the unit's lock; dvc status is then clean for it, and the default dvc.yaml never runs it."""
+    import os
+
+    tmp, stage, _ = unit_run
+    monkeypatch.chdir(tmp)
+    env = {**os.environ, "DVC_NO_ANALYTICS": "1"}
+
+    def run(*cmd):
+        out = subprocess.run(list(cmd), cwd=tmp, env=env, capture_output=True, text=True, timeout=120)
+        assert out.returncode == 0, out.stdout + out.stderr
+        return out.stdout
+
+    run("git", "init", "-q")
+    run("dvc", "init", "-q")
+    stage.main([], declare=True)
+    (tmp / "data" / "skills").mkdir(exist_ok=True)  # a dep of the unit (IST's skills), here an empty directory
+    run("dvc", "commit", "-f", "study/dvc.yaml:auto-pst-hch")
+    lock = yaml.safe_load((tmp / "study" / "dvc.lock").read_text())["stages"]["auto-pst-hch"]
+    assert lock["params"]["params.yaml"]["study"] == STUDY  # the root params.yaml (wdir: ..)
+    assert lock["outs"][0]["path"] == "study/runs/alpha-auto/pst/hch" and lock["outs"][0]["nfiles"] == 6 * 4 + 1
+    status = run("dvc", "status", "study/dvc.yaml:auto-pst-hch")
+    assert "up to date" in status.lower() or status.strip() == "", status
+    (tmp / "study" / "runs" / "alpha-auto" / "pst" / "hch" / LEVELS[0] / "seed0" / "eval.tsv").write_text("x\n")
+    assert "modified" in run("dvc", "status", "study/dvc.yaml:auto-pst-hch")  # a changed output shows
+    # dvc repro's default target, dvc.yaml, holds no study stage; the study's are found only below study/
+    assert "auto-pst-hch" not in run("dvc", "stage", "list", "--name-only").split()
+    assert "study/dvc.yaml:auto-pst-hch" in run("dvc", "stage", "list", "--name-only", "study/dvc.yaml").split()
