@@ -11,7 +11,6 @@ import os
 import signal
 from pathlib import Path
 
-import numpy as np
 import pytest
 import torch
 import yaml
@@ -19,6 +18,7 @@ import yaml
 from ist import executor
 from ist.executor import ExecutorConfig, ShardJob, run_shards, shard_jobs, split
 from ist.params import ParamError, validate
+from tiny_project import link_project
 
 ROOT = Path(__file__).resolve().parents[1]
 PARAMS = yaml.safe_load((ROOT / "params.yaml").read_text())
@@ -172,27 +172,10 @@ def test_pack_and_unpack_dirs_round_trip(tmp_path):
 # ----------------------------------------------------------------------------- Ray
 
 
-def _save_tiny_diayn(path: Path, n_skills: int = 4) -> None:
-    """A random DIAYN skill policy in data/diayn's format (policy.pt)."""
-    from ist.io import save_torch
-    from ist.sac import SAC, SACConfig
-
-    torch.manual_seed(1)
-    agent = SAC(17 + n_skills, 6, SACConfig(hidden_sizes=(16,), buffer_size=1, compile=False, device="cpu"))
-    save_torch(path / "policy.pt", {"actor": agent.actor.state_dict(), "n_skills": n_skills, "hidden_sizes": [16],
-                                    "obs_dim": 17 + n_skills, "act_dim": 6})
-
-
 def _stage(tmp_path: Path, monkeypatch, method: str, executor_params: dict, transfer_params: dict) -> Path:
     """Run stages/transfer.py's main for ``method`` in a tiny project at ``tmp_path`` (params.yaml's executor group
     and transfer.threads, unless given); returns its output dir."""
-    if not (tmp_path / "dvc.yaml").exists():
-        for name in ("ist", "stages"):
-            (tmp_path / name).symlink_to(ROOT / name)
-        (tmp_path / "dvc.yaml").write_bytes((ROOT / "dvc.yaml").read_bytes())
-        _save_tiny_diayn(tmp_path / "data" / "diayn")
-        (tmp_path / "data" / "collect").mkdir(parents=True)
-        np.savez(tmp_path / "data" / "collect" / "data.npz", states=np.random.default_rng(0).normal(0, 0.3, (64, 17)))
+    link_project(tmp_path)
     params = copy.deepcopy(PARAMS)
     params.update(compile=False, device="cpu")
     params["transfer"].update({k: v for k, v in TP.items() if k in params["transfer"] and k != "threads"},

@@ -348,12 +348,12 @@ def test_skills_alone_holds_each_skill_for_the_whole_episode(tmp_path, params):
     from ist.distill import SkillNet, save_skill_net
     from ist.io import save_npz
     from ist.study import skills_alone as sa
-    from test_executor import _save_tiny_diayn
+    from tiny_project import save_tiny_diayn
 
     torch.manual_seed(0)
     (tmp_path / "skills").mkdir()
     save_skill_net(tmp_path / "skills" / "skills.pt", SkillNet(17, 3, 6, [16]))
-    _save_tiny_diayn(tmp_path / "diayn", n_skills=6)
+    save_tiny_diayn(tmp_path / "diayn", n_skills=6)
     save_npz(tmp_path / "data.npz", states=np.random.default_rng(0).normal(0, 0.2, (200, 17)))
     p = copy.deepcopy(params)
     p["transfer"]["max_steps"] = {"ist": 15, "pst": 15, "pss": 15, "sac": 15}

@@ -9,13 +9,13 @@ import json
 import subprocess
 from pathlib import Path
 
-import numpy as np
 import pytest
 import torch
 import yaml
 
 from ist import executor
 from ist.params import ParamError
+from tiny_project import link_project
 
 ROOT = Path(__file__).resolve().parents[1]
 PARAMS = yaml.safe_load((ROOT / "params.yaml").read_text())
@@ -34,15 +34,7 @@ def _load(name: str, path: Path):
 
 def _project(tmp: Path, monkeypatch, **transfer) -> Path:
     """A tiny project: ist and stages linked, params.yaml at tiny size, a random DIAYN policy and key states."""
-    from test_executor import _save_tiny_diayn
-
-    tmp.mkdir(parents=True, exist_ok=True)
-    for name in ("ist", "stages"):
-        (tmp / name).symlink_to(ROOT / name)
-    (tmp / "dvc.yaml").write_bytes((ROOT / "dvc.yaml").read_bytes())
-    _save_tiny_diayn(tmp / "data" / "diayn")
-    (tmp / "data" / "collect").mkdir(parents=True)
-    np.savez(tmp / "data" / "collect" / "data.npz", states=np.random.default_rng(0).normal(0, 0.3, (64, 17)))
+    link_project(tmp)
     p = copy.deepcopy(PARAMS)
     p.update(compile=False, device="cpu")
     p["transfer"].update(TINY, **transfer)

@@ -5,6 +5,7 @@ import torch
 from ist import envs
 from ist.transfer import InputBound, SkillActionWrapper, SkillSet, compose, select
 from ist.envs import make
+from tiny_project import save_tiny_diayn
 
 UNBOUNDED = InputBound(np.zeros(17), np.ones(17), np.inf)
 
@@ -133,19 +134,6 @@ def test_each_level_of_a_seed_gets_its_own_generators():
     assert len(seeds) == 4 and run_seed(0, "hca_u8") == run_seed(0, "hca_u8") != run_seed(1, "hca_u8")
 
 
-def _save_tiny_diayn(path, n_skills: int = 4):
-    """A random DIAYN skill policy in data/diayn's format (policy.pt)."""
-    from ist.io import save_torch
-    from ist.sac import SAC, SACConfig
-
-    torch.manual_seed(1)
-    agent = SAC(17 + n_skills, 6, SACConfig(hidden_sizes=(16,), buffer_size=1, compile=False, device="cpu"))
-    path.mkdir(parents=True, exist_ok=True)
-    save_torch(path / "policy.pt", {"actor": agent.actor.state_dict(), "n_skills": n_skills, "hidden_sizes": [16],
-                                    "obs_dim": 17 + n_skills, "act_dim": 6})
-    return path
-
-
 def _save_tiny_skill_net(path):
     from ist.distill import SkillNet, save_skill_net
 
@@ -183,7 +171,7 @@ def test_every_skill_method_gets_the_same_bounded_terrain_relative_input(tmp_pat
     seen = {}
     for method in ("ist", "pst", "pss"):
         skills = load_skills(method, inputs=bound, skills_dir=_save_tiny_skill_net(tmp_path / "skills"),
-                             diayn_dir=_save_tiny_diayn(tmp_path / "diayn"))
+                             diayn_dir=save_tiny_diayn(tmp_path / "diayn"))
         forward, rows = skills.forward, []
         skills.forward = lambda x, f=forward, r=rows: (r.append(x[:, :17].numpy().copy()), f(x))[1]
         env = make_method_env(method, "hcu", {"h": 0.3}, 50, skills=skills)
@@ -223,7 +211,7 @@ def test_input_bound_clips_to_mean_plus_minus_clip_std_and_reports_the_zscore():
 def test_runs_trained_as_one_population_match_runs_alone(method, tmp_path):
     from ist.transfer import run, run_population
 
-    dirs = {"skills_dir": _save_tiny_skill_net(tmp_path / "skills"), "diayn_dir": _save_tiny_diayn(tmp_path / "diayn"),
+    dirs = {"skills_dir": _save_tiny_skill_net(tmp_path / "skills"), "diayn_dir": save_tiny_diayn(tmp_path / "diayn"),
             "inputs": None if method == "sac" else InputBound(np.zeros(17), np.full(17, 0.1), 5.0)}
     tp = {"episodes": 2, "eval_episodes": 1, "max_steps": 30, "hidden_sizes": [32, 32], "lr": 1e-3, "gamma": 0.99,
           "tau": 0.02, "batch_size": 16, "buffer_size": 200, "learning_starts": 20, "alpha": "auto",

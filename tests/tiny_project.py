@@ -1,0 +1,34 @@
+"""A tiny project for the stage tests: ist and stages linked, dvc.yaml copied, a random DIAYN policy, key states."""
+
+from pathlib import Path
+
+import numpy as np
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def save_tiny_diayn(path: Path, n_skills: int = 4) -> Path:
+    """A random DIAYN skill policy in data/diayn's format (``path/policy.pt``); returns ``path``."""
+    from ist.io import save_torch
+    from ist.sac import SAC, SACConfig
+
+    torch.manual_seed(1)
+    agent = SAC(17 + n_skills, 6, SACConfig(hidden_sizes=(16,), buffer_size=1, compile=False, device="cpu"))
+    save_torch(path / "policy.pt", {"actor": agent.actor.state_dict(), "n_skills": n_skills, "hidden_sizes": [16],
+                                    "obs_dim": 17 + n_skills, "act_dim": 6})
+    return path
+
+
+def link_project(tmp: Path) -> Path:
+    """Lay out the tiny project at ``tmp`` (once: a second call leaves it as it is); returns ``tmp``."""
+    if (tmp / "dvc.yaml").exists():
+        return tmp
+    tmp.mkdir(parents=True, exist_ok=True)
+    for name in ("ist", "stages"):
+        (tmp / name).symlink_to(ROOT / name)
+    (tmp / "dvc.yaml").write_bytes((ROOT / "dvc.yaml").read_bytes())
+    save_tiny_diayn(tmp / "data" / "diayn")
+    (tmp / "data" / "collect").mkdir(parents=True)
+    np.savez(tmp / "data" / "collect" / "data.npz", states=np.random.default_rng(0).normal(0, 0.3, (64, 17)))
+    return tmp
