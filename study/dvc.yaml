@@ -1,0 +1,103 @@
+# The study (README, 'The study'): one frozen stage per finished unit, its runs in git; written by
+# `python stages/study_unit.py --declare`. `dvc repro study/dvc.yaml:tables` redraws the reports;
+# the default `dvc repro` (dvc.yaml) never runs a unit.
+stages:
+  auto-ist-hch:
+    wdir: ..
+    cmd: python stages/study_unit.py auto-ist-hch
+    deps: &id001
+    - stages/study_unit.py
+    - ist/runs.py
+    - ist/transfer.py
+    - ist/executor.py
+    - ist/sac
+    - ist/envs.py
+    - ist/source.py
+    - ist/gl.py
+    - ist/rollout.py
+    - ist/distill.py
+    - ist/diayn.py
+    - ist/params.py
+    - ist/study/plan.py
+    - ist/study/record.py
+    - data/diayn
+    - data/skills
+    - data/collect
+    params: &id002
+    - seed
+    - device
+    - compile
+    - transfer
+    - envs
+    - study
+    outs:
+    - study/runs/alpha-auto/ist/hch:
+        cache: false
+        persist: true
+    frozen: true
+  auto-pst-hch:
+    wdir: ..
+    cmd: python stages/study_unit.py auto-pst-hch
+    deps: *id001
+    params: *id002
+    outs:
+    - study/runs/alpha-auto/pst/hch:
+        cache: false
+        persist: true
+    frozen: true
+  tables:
+    wdir: ..
+    cmd: python stages/study_tables.py
+    deps:
+    - stages/study_tables.py
+    - ist/study
+    - ist/report.py
+    - ist/render.py
+    - study/runs/alpha-auto/ist/hch
+    - study/runs/alpha-auto/pst/hch
+    - data/skills
+    - data/collect
+    params:
+    - study
+    - envs
+    - transfer.max_steps
+    - transfer.eval_episodes
+    - transfer.input_clip
+    - transfer.skill_obs
+    outs:
+    - reports/study/table.csv:
+        cache: false
+    - reports/study/differences.csv:
+        cache: false
+    - reports/study/table.md:
+        cache: false
+    - reports/study/figures:
+        cache: false
+        persist: true
+    metrics:
+    - reports/study/metrics.json:
+        cache: false
+  skills_alone:
+    wdir: ..
+    cmd: python stages/study_skills.py
+    deps:
+    - stages/study_skills.py
+    - ist/study/skills_alone.py
+    - ist/transfer.py
+    - ist/envs.py
+    - ist/source.py
+    - ist/distill.py
+    - ist/diayn.py
+    - data/diayn
+    - data/skills
+    - data/collect
+    params:
+    - envs
+    - transfer.max_steps
+    - transfer.input_clip
+    - transfer.skill_obs
+    outs:
+    - reports/study/skills_alone.csv:
+        cache: false
+    - reports/study/skills_alone.md:
+        cache: false
