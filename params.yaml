@@ -103,7 +103,10 @@ study:             # the study (stages/study_unit.py, study/dvc.yaml): Table 1 w
   arm_alpha: 0.5         # the temperature arm: the authors' fixed transfer.alpha, on arm_families
   arm_families: [hch]
   threads: 1             # torch threads a unit trains with (transfer.threads): two units side by side fill a 2-core
-                         # CPU; each unit trains its levels one after another (transfer.shards = its levels)
+                         # CPU; a unit trains its runs (levels x seeds) as one population
+  by_level: [pss]        # methods whose units train one population a level instead (transfer.shards = the levels),
+                         # each level written when done: PSS's unit (1,000-step episodes, ~3.5 h) is longer than a
+                         # session, and a fresh checkout resumes it at the first level not yet in git
 
 envs:              # Table 1 levels: the geometry of each target family
   hch: {levels: [{d: 2.2, h: 0.3}, {d: 3.2, h: 0.3}, {d: 3.2, h: 0.35}]}   # finish line d, hurdle height h (m)

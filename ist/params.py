@@ -162,6 +162,13 @@ EXECUTOR_KINDS = ("local", "ray")
 RAY_MIN_OBJECT_STORE = 75 * 1024 * 1024  # Ray refuses a smaller object store (ray_constants)
 
 
+def _method_subset(key: str, v: Any) -> list[str]:
+    """A list of distinct methods, possibly empty (study.by_level)."""
+    if v == []:
+        return []
+    return _methods(key, v)
+
+
 def _families(key: str, v: Any) -> list[str]:
     if not isinstance(v, list) or not v or any(f not in FAMILIES for f in v) or len(set(v)) != len(v):
         raise ParamError(f"{key} must be a non-empty list of distinct families from {', '.join(FAMILIES)}, got {v!r}")
@@ -282,6 +289,7 @@ SCHEMA: dict[str, Any] = {
         "arm_alpha": _float(0, lo_open=True),
         "arm_families": _families,
         "threads": _int(1),
+        "by_level": _method_subset,  # methods whose units train one population a level (ist.study.plan.Unit)
     },
     "envs": None,  # checked by _check_envs against ist.envs.validate_geometry
 }

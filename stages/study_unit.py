@@ -70,7 +70,8 @@ def train_unit(params: dict, unit: plan.Unit, root: Path = ROOT, log=print) -> P
     levels = [lv.name for lv in unit.levels]
     if all(level_done(unit_dir, unit, lv) for lv in levels):
         rows = [read_json(unit_dir / lv / f"seed{s}" / "summary.json") for lv in levels for s in unit.seeds]
-        wall = sum(w for _, w in {(r["finished"], r["wall_seconds"]) for r in rows})  # each population once
+        first = [runs.run_dir(unit_dir, *job.runs[0]) for job in jobs]  # each population's wall time once
+        wall = sum(read_json(d / "summary.json")["wall_seconds"] for d in first)
         write_json(unit_dir / "summary.json", {"unit": unit.name, "method": unit.method, "family": unit.family,
                                                "alpha": unit.alpha, "transfer_params": unit.transfer_params,
                                                "wall_seconds": round(wall, 1), "runs": rows})

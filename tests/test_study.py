@@ -14,6 +14,7 @@ import pytest
 from ist import study
 from ist.io import read_json, write_json, write_tsv
 from ist.params import level_name, load
+from ist.study import plan
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -159,8 +160,19 @@ def test_units_cover_the_grid_and_the_arm(params):
     pss = next(u for u in us if u.name == "auto-pss-hca")
     assert pss.max_steps == 1000 and pss.path == "alpha-auto/pss/hca" and pss.members == 9
     assert [lv.name for lv in pss.levels] == ["hca_u8", "hca_u13.76", "hca_u19.5"]
+    assert pss.shards == 3 and pss.transfer_params["shards"] == 3  # study.by_level: [pss]
+    assert {u.method for u in us if u.shards > 1} == set(params["study"]["by_level"])
     assert next(u for u in us if u.name == "0.5-sac-hch").transfer_params == {
         "env": "hch", "methods": ["sac"], "seeds": [0, 1, 2], "episodes": 150, "shards": 1, "threads": 1, "alpha": 0.5}
+
+
+def test_committed_units_were_trained_at_the_params_their_plan_gives_now(params):
+    """Every unit in git recorded the transfer params that the current plan gives it (a frozen unit stays valid)."""
+    done = sorted(Path(__file__).resolve().parents[1].glob("study/runs/alpha-*/*/*/summary.json"))
+    for f in done:
+        rec = json.loads(f.read_text())
+        assert rec["transfer_params"] == plan.find_unit(params, rec["unit"]).transfer_params, rec["unit"]
+        assert len(rec["runs"]) == plan.find_unit(params, rec["unit"]).members
 
 
 def test_estimate_minutes_on_known_numbers(params):

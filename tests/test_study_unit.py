@@ -21,7 +21,7 @@ ROOT = Path(__file__).resolve().parents[1]
 PARAMS = yaml.safe_load((ROOT / "params.yaml").read_text())
 TINY = {"eval_episodes": 1, "max_steps": 30, "hidden_sizes": [32, 32], "batch_size": 16, "buffer_size": 400,
         "learning_starts": 20, "checkpoint_every": 1000}
-STUDY = {"seeds": [0, 1], "episodes": 3, "arm_alpha": 0.5, "arm_families": ["hch"], "threads": 1}
+STUDY = {"seeds": [0, 1], "episodes": 3, "arm_alpha": 0.5, "arm_families": ["hch"], "threads": 1, "by_level": []}
 LEVELS = ["hch_d2.2_h0.3", "hch_d3.2_h0.3", "hch_d3.2_h0.35"]
 
 
@@ -32,13 +32,13 @@ def _load(name: str, path: Path):
     return mod
 
 
-def _project(tmp: Path, monkeypatch, **transfer) -> Path:
+def _project(tmp: Path, monkeypatch, study: dict | None = None, **transfer) -> Path:
     """A tiny project: ist and stages linked, params.yaml at tiny size, a random DIAYN policy and key states."""
     link_project(tmp)
     p = copy.deepcopy(PARAMS)
     p.update(compile=False, device="cpu")
     p["transfer"].update(TINY, **transfer)
-    p["study"] = dict(STUDY)
+    p["study"] = {**STUDY, **(study or {})}
     (tmp / "params.yaml").write_text(yaml.safe_dump(p, sort_keys=False))
     monkeypatch.chdir(tmp)
     return tmp
@@ -127,6 +127,40 @@ def test_a_rerun_keeps_a_complete_unit_and_retrains_a_missing_level_to_the_same_
     (unit / "summary.json").unlink()
     stage.main(["auto-pst-hch"], allow_uncommitted=True)
     assert len(calls) == 1 and _files(unit) == before and (unit / "summary.json").exists()
+
+
+def test_a_unit_by_level_writes_each_level_when_done_and_resumes_after_the_last_one_written(tmp_path, monkeypatch):
+    """study.by_level: one population a level; an interrupted unit keeps its finished levels and trains the rest."""
+    tmp = _project(tmp_path / "proj", monkeypatch, study={"by_level": ["pst"]})
+    stage = _load("_study_unit3", ROOT / "stages" / "study_unit.py")
+    unit = tmp / "study" / "runs" / "alpha-auto" / "pst" / "hch"
+    calls = []
+    real = executor.run_shards
+
+    def interrupted(jobs, cfg):
+        calls.append([j.runs for j in jobs])
+        if len(calls) == 2:
+            raise KeyboardInterrupt  # the session ends while the second level trains
+        return real(jobs, cfg)
+
+    monkeypatch.setattr(executor, "run_shards", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        stage.main(["auto-pst-hch"], allow_uncommitted=True)
+    assert [p.name for p in sorted(unit.iterdir())] == [LEVELS[0]] and not (unit / "summary.json").exists()
+    calls.clear()
+    monkeypatch.setattr(executor, "run_shards", lambda jobs, cfg: calls.append([j.runs for j in jobs]) or real(jobs, cfg))
+    stage.main(["auto-pst-hch"], allow_uncommitted=True)
+    assert [sorted({(f, g["h"], g["d"]) for f, g, _ in c[0]}) for c in calls] == [[("hch", 0.3, 3.2)],
+                                                                                   [("hch", 0.35, 3.2)]]
+    assert all(len(c) == 1 and len(c[0]) == 2 for c in calls)  # one population of 2 seeds a level
+    summary = json.loads((unit / "summary.json").read_text())
+    assert summary["transfer_params"]["shards"] == 3 and len(summary["runs"]) == 6
+    walls = {r["level"]: r["wall_seconds"] for r in summary["runs"]}
+    assert summary["wall_seconds"] == pytest.approx(sum(walls.values()), abs=0.2)  # three populations, each once
+    other = _project(tmp_path / "other", monkeypatch, env="hch", methods=["pst"], seeds=[0, 1], episodes=3, shards=3,
+                     threads=1)
+    _load("_transfer_stage3", ROOT / "stages" / "transfer.py").main("pst")
+    assert _files(unit) == _files(other / "data" / "transfer" / "pst")  # as the transfer stage at shards 3
 
 
 def test_declare_writes_a_frozen_stage_per_complete_unit(unit_run, monkeypatch):

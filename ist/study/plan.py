@@ -68,6 +68,9 @@ class Unit:
     all its runs (levels x seeds, ``transfer.shards: 1``) with ``threads`` torch threads. One
     population of 9 rather than one of 3 a level: a population step's fixed costs (the Python loop,
     the compiled update's launch) are shared by more members (README: 2x the member-steps per second).
+    A method in ``study.by_level`` trains one population a level instead (``shards`` = the levels),
+    one after another, each level written when done, so a unit longer than a session resumes from
+    the levels in git on a fresh checkout (a checkpoint only survives where the work tree is kept).
 
     ``name`` (e.g. ``auto-ist-hch``, ``0.5-pss-hch``) is unique in the study; ``path`` is the unit's
     directory relative to the runs root (``alpha-auto/ist/hch``). ``max_steps`` is the method's
@@ -86,6 +89,7 @@ class Unit:
     eval_episodes: int = 5
     evals: int = 1
     threads: int = 1
+    shards: int = 1
 
     @property
     def path(self) -> str:
@@ -100,7 +104,7 @@ class Unit:
     def transfer_params(self) -> dict[str, Any]:
         """The ``transfer`` params that differ from the defaults in this unit (for ``dvc exp run -S``)."""
         out: dict[str, Any] = {"env": self.family, "methods": [self.method], "seeds": list(self.seeds),
-                               "episodes": self.episodes, "shards": 1, "threads": self.threads}
+                               "episodes": self.episodes, "shards": self.shards, "threads": self.threads}
         if self.alpha != "auto":
             out["alpha"] = float(self.alpha)
         return out
@@ -119,7 +123,7 @@ def units(params: Mapping[str, Any], *, seeds: Sequence[int] | None = None, epis
 
     ``params`` is the loaded params.yaml (``envs`` gives the levels; ``transfer.max_steps`` the
     episode caps; ``transfer.eval_episodes`` the evaluation episodes; ``study`` the seeds, episodes,
-    arm and threads, where the keywords leave them unset; without a ``study`` group, the module's
+    arm, threads and the methods trained a level at a time (``by_level``), where the keywords leave them unset; without a ``study`` group, the module's
     constants). ``arm_alpha=None`` leaves the arm out. Each unit trains ``len(levels) * len(seeds)`` members.
     """
     st = params.get("study") or {}
@@ -128,6 +132,7 @@ def units(params: Mapping[str, Any], *, seeds: Sequence[int] | None = None, epis
     arm_alpha = st.get("arm_alpha", ARM_ALPHA) if arm_alpha == "study" else arm_alpha
     arm_families = list(st.get("arm_families", ARM_FAMILIES) if arm_families is None else arm_families)
     threads = int(st.get("threads", 1) if threads is None else threads)
+    by_level = set(st.get("by_level", ()))
     if len(seeds) < 1 or len(set(seeds)) != len(seeds):
         raise ValueError(f"seeds must be distinct and at least one, got {list(seeds)}")
     if episodes < 1:
@@ -144,7 +149,8 @@ def units(params: Mapping[str, Any], *, seeds: Sequence[int] | None = None, epis
             out.append(Unit(name=f"{alpha}-{m}-{fam}", method=m, family=fam, alpha=alpha, seeds=tuple(seeds),
                             episodes=episodes, levels=tuple(study_levels(params, [fam])),
                             max_steps=episode_cap(tp, m), eval_episodes=int(tp.get("eval_episodes", 5)),
-                            evals=1 if m == "sac" else 2, threads=threads))
+                            evals=1 if m == "sac" else 2, threads=threads,
+                            shards=len(params["envs"][fam]["levels"]) if m in by_level else 1))
     return out
 
 
