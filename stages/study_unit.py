@@ -79,14 +79,16 @@ def train_unit(params: dict, unit: plan.Unit, root: Path = ROOT, log=print) -> P
     return unit_dir
 
 
-def unit_status(params: dict, root: Path = ROOT, rate: float = plan.MEASURED_MEMBER_STEPS_PER_S[3]) -> list[str]:
+def unit_status(params: dict, root: Path = ROOT, rate: float = plan.MEASURED_MEMBER_STEPS_PER_S) -> list[str]:
     """One line a unit: its name, levels done, and its time bound at ``rate`` member-steps/s."""
     out = []
     for u in plan.units(params):
         done = sum(level_done(root / u.path, u, lv.name) for lv in u.levels)
         complete = (root / u.path / "summary.json").exists()
+        minutes = plan.estimate_minutes(u, rate)
+        part = f", a population of a level at a time (<= {minutes / u.shards:.0f} min each)" if u.shards > 1 else ""
         out.append(f"{u.name:14s} {done}/{len(u.levels)} levels{' (complete)' if complete else '':12s} "
-                   f"<= {plan.estimate_minutes(u, rate):6.0f} min at {rate:g} member-steps/s")
+                   f"<= {minutes:6.0f} min at {rate:g} member-steps/s{part}")
     return out
 
 

@@ -13,7 +13,7 @@ import pytest
 
 from ist import study
 from ist.io import read_json, write_json, write_tsv
-from ist.params import level_name, load
+from ist.params import ParamError, level_name, load
 from ist.study import plan
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -162,6 +162,8 @@ def test_units_cover_the_grid_and_the_arm(params):
     assert [lv.name for lv in pss.levels] == ["hca_u8", "hca_u13.76", "hca_u19.5"]
     assert pss.shards == 3 and pss.transfer_params["shards"] == 3  # study.by_level: [pss]
     assert {u.method for u in us if u.shards > 1} == set(params["study"]["by_level"])
+    with pytest.raises(ParamError, match="params.yaml has no study group"):
+        study.units({k: v for k, v in params.items() if k != "study"})
     assert next(u for u in us if u.name == "0.5-sac-hch").transfer_params == {
         "env": "hch", "methods": ["sac"], "seeds": [0, 1, 2], "episodes": 150, "shards": 1, "threads": 1, "alpha": 0.5}
 
@@ -264,7 +266,8 @@ def test_table_markdown_layout(tmp_path, params):
     beside = study.beside_paper_markdown(table, levels).splitlines()
     assert beside[4].startswith("| *IST, paper* | *93.2* |") and "*—*" in beside[10]  # SAC on HCH h=0.35
     assert len(beside) == 3 + 8
-    full = study.study_markdown(table, levels, study.units(params), runs, caps=params["transfer"]["max_steps"])
+    full = study.study_markdown(table, levels, study.units(params), runs, caps=params["transfer"]["max_steps"],
+                                arm_alpha=params["study"]["arm_alpha"], arm_families=params["study"]["arm_families"])
     assert "## Temperature fixed at 0.5" in full and "two-level percentile bootstrap" in full
     assert "Units not run yet (13 of 16)" in full and "auto-pst-hch" in full
     assert "0.5-ist-hch (2 of 9 runs)" in full

@@ -11,16 +11,17 @@ rendering functions, which write the files they are given; the names are re-expo
 The grid
 --------
 * main grid: the four methods (ist, pst, pss, sac) on the nine Table 1 levels (params.yaml
-  ``envs``: hch, hca, hcu, three levels each), seeds ``STUDY_SEEDS`` = 0, 1, 2, ``STUDY_EPISODES`` =
+  ``envs``: hch, hca, hcu, three levels each), seeds ``study.seeds`` = 0, 1, 2, ``study.episodes`` =
   150 training episodes a run, at the default params (``transfer.alpha: auto``);
-* the temperature arm: the four methods on the three HCH levels at the authors' fixed
-  ``transfer.alpha: 0.5`` (``ARM_ALPHA``), same seeds and episodes.
+* the temperature arm: the four methods on the ``study.arm_families`` (hch) levels at the authors'
+  fixed ``transfer.alpha`` = ``study.arm_alpha`` (0.5), same seeds and episodes.
 
 A *unit* is one method on one family: its 3 levels x 3 seeds (9 runs) train as one population of
 the transfer stage, i.e. ``transfer.env=<family>``, ``transfer.methods=[<method>]``,
 ``transfer.seeds=[0,1,2]``, ``transfer.episodes=150`` (and ``transfer.alpha=0.5`` in the arm).
 That is 12 units in the main grid and 4 in the arm; :func:`estimate_minutes` bounds each one's time
-(the slowest, PSS with its 1,000-step episodes, about an hour at 400 member-steps/s).
+(the slowest, PSS with its 1,000-step episodes, 4 hours at 100 member-steps/s, so it trains a
+level at a time: ``study.by_level``).
 
 Directory layout (the study runs root, default ``study/runs``)
 ---------------------------------------------------------------
@@ -67,9 +68,8 @@ from ist.study.bootstrap import CI_LEVEL, N_BOOT, bootstrap_ci, bootstrap_differ
 from ist.study.figures import figure_files, plot_curves  # noqa: F401
 from ist.study.frames import render_ist_frames  # noqa: F401
 from ist.study.load import Run, load_runs  # noqa: F401
-from ist.study.plan import (ARM_ALPHA, ARM_FAMILIES, MEASURED_MEMBER_STEPS_PER_S, STUDY_EPISODES,  # noqa: F401
-                            STUDY_SEEDS, Level, Unit, alpha_dir, episode_cap, estimate_minutes, format_alpha,
-                            study_levels, units)
+from ist.study.plan import (MEASURED_MEMBER_STEPS_PER_S, Level, Unit, alpha_dir, episode_cap,  # noqa: F401
+                            estimate_minutes, format_alpha, study_levels, units)
 from ist.study.tables import (BOOTSTRAP_SENTENCE, DIFFERENCE_COLUMNS, MISSING_CELL, PAPER_EPISODES,  # noqa: F401
                               PAPER_TABLE1, TABLE_COLUMNS, beside_paper_markdown, cell_text, coverage, differences,
                               differences_markdown, flat_metrics, paper_cell, study_markdown, study_table,

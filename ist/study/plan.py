@@ -14,14 +14,10 @@ from typing import Any, Mapping, Sequence
 from ist.params import FAMILIES, METHODS, level_name
 from ist.report import level_label
 
-STUDY_SEEDS: tuple[int, ...] = (0, 1, 2)
-STUDY_EPISODES = 150
-ARM_ALPHA = 0.5
-ARM_FAMILIES: tuple[str, ...] = ("hch",)
-
-#: 2-core CPU): member env steps per second, everything included, by population size.
-MEASURED_MEMBER_STEPS_PER_S = {3: 372.0, 27: 477.0}
-
+#: member env steps per second of a unit training at 1 thread beside another unit (fp32, everything
+#: included), measured on the study's 2-core Sapphire Rapids Xeon with AMX: 111 for 9 members, 112 for 3
+#: (benchmarks/transfer_throughput.py); about half of it on a CPU without AMX.
+MEASURED_MEMBER_STEPS_PER_S = 100.0
 
 
 def format_alpha(alpha: Any) -> str:
@@ -123,16 +119,20 @@ def units(params: Mapping[str, Any], *, seeds: Sequence[int] | None = None, epis
 
     ``params`` is the loaded params.yaml (``envs`` gives the levels; ``transfer.max_steps`` the
     episode caps; ``transfer.eval_episodes`` the evaluation episodes; ``study`` the seeds, episodes,
-    arm, threads and the methods trained a level at a time (``by_level``), where the keywords leave them unset; without a ``study`` group, the module's
-    constants). ``arm_alpha=None`` leaves the arm out. Each unit trains ``len(levels) * len(seeds)`` members.
+    arm, threads and the methods trained a level at a time, ``by_level``, where the keywords leave
+    them unset). ``arm_alpha=None`` leaves the arm out. Each unit trains ``len(levels) * len(seeds)`` members.
     """
-    st = params.get("study") or {}
-    seeds = list(st.get("seeds", STUDY_SEEDS) if seeds is None else seeds)
-    episodes = int(st.get("episodes", STUDY_EPISODES) if episodes is None else episodes)
-    arm_alpha = st.get("arm_alpha", ARM_ALPHA) if arm_alpha == "study" else arm_alpha
-    arm_families = list(st.get("arm_families", ARM_FAMILIES) if arm_families is None else arm_families)
-    threads = int(st.get("threads", 1) if threads is None else threads)
-    by_level = set(st.get("by_level", ()))
+    if "study" not in params:
+        from ist.params import ParamError
+
+        raise ParamError("params.yaml has no study group (study.seeds, study.episodes, ...): see params.yaml")
+    st = params["study"]
+    seeds = list(st["seeds"] if seeds is None else seeds)
+    episodes = int(st["episodes"] if episodes is None else episodes)
+    arm_alpha = st["arm_alpha"] if arm_alpha == "study" else arm_alpha
+    arm_families = list(st["arm_families"] if arm_families is None else arm_families)
+    threads = int(st["threads"] if threads is None else threads)
+    by_level = set(st["by_level"])
     if len(seeds) < 1 or len(set(seeds)) != len(seeds):
         raise ValueError(f"seeds must be distinct and at least one, got {list(seeds)}")
     if episodes < 1:
@@ -174,16 +174,15 @@ def find_unit(params: Mapping[str, Any], name: str) -> Unit:
     raise ParamError(f"unknown study unit {name!r}; allowed: {', '.join(u.name for u in known)}")
 
 
-def estimate_minutes(unit: Unit, member_steps_per_s: float = MEASURED_MEMBER_STEPS_PER_S[3],
+def estimate_minutes(unit: Unit, member_steps_per_s: float = MEASURED_MEMBER_STEPS_PER_S,
                      overhead_minutes: float = 1.0) -> float:
     """An upper bound of a unit's wall-clock minutes at ``member_steps_per_s``.
 
     Every training episode is counted at its full cap (success ends episodes early, so real runs
     take less), plus the evaluation episodes (``evals`` x ``eval_episodes`` a run, also at the cap,
     counted at the training rate though they make no updates), plus ``overhead_minutes`` (compiling
-    the update: about 35 s cold, 5 s from torch's cache; loading; writing). The default rate is the
-    slowest measured end-to-end rate (3 members, idle 2-core CPU); a CPU shared with other busy
-    processes is slower.
+    the update: about 35 s cold, 5 s from torch's cache; loading; writing). The default rate is a unit's
+    at 1 thread beside another unit on the study's AMX CPU; a CPU without AMX is about 2x slower.
     """
     if member_steps_per_s <= 0:
         raise ValueError(f"member_steps_per_s must be > 0, got {member_steps_per_s}")

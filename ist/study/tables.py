@@ -11,7 +11,7 @@ from ist.params import FAMILIES, METHODS
 from ist.report import FAMILY_LABELS, METHOD_LABELS
 from ist.study.bootstrap import CI_LEVEL, N_BOOT, bootstrap_ci, bootstrap_difference_ci
 from ist.study.load import Run
-from ist.study.plan import ARM_ALPHA, ARM_FAMILIES, Level, Unit, format_alpha
+from ist.study.plan import Level, Unit, format_alpha
 
 #: ``reports/study/table.csv``'s columns (DESIGN.md's contract), in this order.
 TABLE_COLUMNS = ("method", "family", "level", "alpha", "seeds", "episodes", "success_rate", "ci_low", "ci_high",
@@ -213,8 +213,8 @@ BOOTSTRAP_SENTENCE = (
 
 
 def study_markdown(table: pd.DataFrame, levels: Sequence[Level], expected: Sequence[Unit], runs: Sequence[Run],
-                   *, caps: Mapping[str, int], arm_alpha: Any = ARM_ALPHA,
-                   arm_families: Sequence[str] = ARM_FAMILIES, diffs: pd.DataFrame | None = None) -> str:
+                   *, caps: Mapping[str, int], arm_alpha: Any,
+                   arm_families: Sequence[str], diffs: pd.DataFrame | None = None) -> str:
     """``reports/study/table.md``: the main block (``alpha: auto``), the arm's block, and what is missing."""
     seeds = sorted({s for u in expected for s in u.seeds})
     episodes = sorted({u.episodes for u in expected})
