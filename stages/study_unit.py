@@ -93,9 +93,16 @@ def unit_status(params: dict, root: Path = ROOT, rate: float = plan.MEASURED_MEM
 
 
 def study_dvc_yaml(params: dict, root: Path = ROOT) -> str:
-    """study/dvc.yaml: a frozen stage per complete unit (its runs, git-tracked), and the study's tables."""
+    """study/dvc.yaml: a frozen stage per complete unit (its runs, git-tracked), and the study's tables.
+
+    The tables also read the levels already written of a unit not yet complete (a ``study.by_level``
+    unit between sessions), so those levels are deps of ``tables`` until their unit is a stage.
+    """
     stages: dict = {}
     done = [u for u in plan.units(params) if (root / u.path / "summary.json").exists()]
+    # the finished levels of a by-level unit not yet complete: in git and in the tables, not yet a stage's output
+    partial = [f"{root}/{u.path}/{lv.name}" for u in plan.units(params) if u not in done
+               for lv in u.levels if level_done(root / u.path, u, lv.name)]
     for u in done:
         stages[u.name] = {"wdir": "..", "cmd": f"python stages/study_unit.py {u.name}", "deps": UNIT_DEPS,
                           "params": UNIT_PARAMS, "outs": [{f"{root}/{u.path}": {"cache": False, "persist": True}}],
@@ -103,7 +110,7 @@ def study_dvc_yaml(params: dict, root: Path = ROOT) -> str:
     stages["tables"] = {
         "wdir": "..", "cmd": "python stages/study_tables.py",
         "deps": ["stages/study_tables.py", "ist/study", "ist/report.py", "ist/render.py",
-                 *[f"{root}/{u.path}" for u in done], "data/skills", "data/collect"],
+                 *[f"{root}/{u.path}" for u in done], *partial, "data/skills", "data/collect"],
         "params": ["study", "envs", "transfer.max_steps", "transfer.eval_episodes", "transfer.input_clip",
                    "transfer.skill_obs"],
         "outs": [{f"reports/study/{f}": {"cache": False}} for f in ("table.csv", "differences.csv", "table.md")]

@@ -147,6 +147,9 @@ def test_a_unit_by_level_writes_each_level_when_done_and_resumes_after_the_last_
     with pytest.raises(KeyboardInterrupt):
         stage.main(["auto-pst-hch"], allow_uncommitted=True)
     assert [p.name for p in sorted(unit.iterdir())] == [LEVELS[0]] and not (unit / "summary.json").exists()
+    stage.main([], declare=True)  # a level in git before its unit is complete: a dep of the tables, no stage yet
+    spec = yaml.safe_load((tmp / "study" / "dvc.yaml").read_text())["stages"]
+    assert "auto-pst-hch" not in spec and f"study/runs/alpha-auto/pst/hch/{LEVELS[0]}" in spec["tables"]["deps"]
     calls.clear()
     monkeypatch.setattr(executor, "run_shards", lambda jobs, cfg: calls.append([j.runs for j in jobs]) or real(jobs, cfg))
     stage.main(["auto-pst-hch"], allow_uncommitted=True)
