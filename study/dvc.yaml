@@ -55,6 +55,7 @@ stages:
     - ist/render.py
     - study/runs/alpha-auto/ist/hch
     - study/runs/alpha-auto/pst/hch
+    - study/runs/alpha-auto/pss/hch/hch_d2.2_h0.3
     - data/skills
     - data/collect
     params:
