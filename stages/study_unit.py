@@ -113,7 +113,8 @@ def study_dvc_yaml(params: dict, root: Path = ROOT) -> str:
                  *[f"{root}/{u.path}" for u in done], *partial, "data/skills", "data/collect"],
         "params": ["study", "envs", "transfer.max_steps", "transfer.eval_episodes", "transfer.input_clip",
                    "transfer.skill_obs"],
-        "outs": [{f"reports/study/{f}": {"cache": False}} for f in ("table.csv", "differences.csv", "table.md")]
+        "outs": [{f"reports/study/{f}": {"cache": False}} for f in ("table.csv", "differences.csv", "table.md",
+                                                                      "success_within.csv")]
         + [{"reports/study/figures": {"cache": False, "persist": True}}],
         "metrics": [{"reports/study/metrics.json": {"cache": False}}]}
     stages["skills_alone"] = {

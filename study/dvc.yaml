@@ -84,6 +84,8 @@ stages:
         cache: false
     - reports/study/table.md:
         cache: false
+    - reports/study/success_within.csv:
+        cache: false
     - reports/study/figures:
         cache: false
         persist: true

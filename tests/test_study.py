@@ -146,6 +146,18 @@ def test_differences_table_and_verdicts(tmp_path, params):
     assert md[3].count(study.MISSING_CELL) == 9
 
 
+def test_success_within_counts_only_successes_inside_the_window(tmp_path):
+    runs = study.load_runs(fake_root(tmp_path))  # every episode 100 steps long
+    at = study.success_within(runs, 100)
+    assert len(at) == 7 and list(at.columns[:4]) == ["method", "family", "level", "alpha"]
+    ist = at[(at.method == "ist") & (at.alpha == "auto")]
+    assert np.allclose(ist.success_within, (0.5 + 1.0 + 0.25) / 3) and np.allclose(ist.success_rate, 1.75 / 3)
+    assert (study.success_within(runs, 99).success_within == 0).all()  # one step short: no success counts
+    assert at.iloc[-1].alpha == "0.5" and at.iloc[-1].seeds == 2 and at.iloc[-1].success_within == 0.5
+    with pytest.raises(ValueError):
+        study.success_within(runs, 0)
+
+
 def test_units_cover_the_grid_and_the_arm(params):
     us = study.units(params)
     main = [u for u in us if u.alpha == "auto"]

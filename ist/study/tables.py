@@ -112,6 +112,35 @@ def differences(runs: Iterable[Run], *, n_boot: int = N_BOOT, seed: int = 0, lev
     return df[list(DIFFERENCE_COLUMNS)]
 
 
+def success_within(runs: Iterable[Run], steps: int) -> pd.DataFrame:
+    """Per method x level x temperature: the share of training episodes that succeeded within ``steps`` steps.
+
+    PSS's episodes are capped at 1,000 steps (the authors' value), the other methods' at 500, and
+    success is reaching the finish line before the cap: counting PSS's successes within 500 steps
+    gives its rate on the others' window, on the same episodes (not a rerun: its training under a
+    shorter cap would differ). Columns: method, family, level, alpha, seeds, steps, success_rate
+    (the paper's, for reference), success_within (both means over seeds).
+    """
+    if steps < 1:
+        raise ValueError(f"steps must be >= 1, got {steps}")
+    groups: dict[tuple, list[Run]] = {}
+    for r in runs:
+        groups.setdefault((r.alpha, r.method, r.level), []).append(r)
+    rows = []
+    for (alpha, method, level), rs in groups.items():
+        within = []
+        for r in rs:
+            ep = pd.read_csv(r.path / "episodes.tsv", sep="\t")
+            within.append(float(((ep["success"] == 1) & (ep["length"] <= steps)).mean()))
+        rows.append({"method": method, "family": rs[0].family, "level": level, "alpha": alpha, "seeds": len(rs),
+                     "steps": steps, "success_rate": float(np.mean([r.success_rate for r in rs])),
+                     "success_within": float(np.mean(within)), "_key": (_alpha_key(alpha), _level_key(rs[0]),
+                                                                        _method_key(method))})
+    df = pd.DataFrame(rows, columns=["method", "family", "level", "alpha", "seeds", "steps", "success_rate",
+                                     "success_within", "_key"])
+    return df.sort_values("_key").drop(columns="_key").reset_index(drop=True)
+
+
 def verdict(ci_low: float, ci_high: float, reference: str = "IST") -> str:
     """What an interval of a difference says: ``IST leads`` (above 0), ``IST trails`` (below 0), ``cannot tell``."""
     if ci_low > 0:
