@@ -45,6 +45,16 @@ stages:
         cache: false
         persist: true
     frozen: true
+  auto-pss-hch:
+    wdir: ..
+    cmd: python stages/study_unit.py auto-pss-hch
+    deps: *id001
+    params: *id002
+    outs:
+    - study/runs/alpha-auto/pss/hch:
+        cache: false
+        persist: true
+    frozen: true
   auto-sac-hch:
     wdir: ..
     cmd: python stages/study_unit.py auto-sac-hch
@@ -65,9 +75,8 @@ stages:
     - ist/render.py
     - study/runs/alpha-auto/ist/hch
     - study/runs/alpha-auto/pst/hch
+    - study/runs/alpha-auto/pss/hch
     - study/runs/alpha-auto/sac/hch
-    - study/runs/alpha-auto/pss/hch/hch_d2.2_h0.3
-    - study/runs/alpha-auto/pss/hch/hch_d3.2_h0.3
     - data/skills
     - data/collect
     params:
