@@ -70,8 +70,8 @@ def train_unit(params: dict, unit: plan.Unit, root: Path = ROOT, log=print) -> P
     levels = [lv.name for lv in unit.levels]
     if all(level_done(unit_dir, unit, lv) for lv in levels):
         rows = [read_json(unit_dir / lv / f"seed{s}" / "summary.json") for lv in levels for s in unit.seeds]
-        first = [runs.run_dir(unit_dir, *job.runs[0]) for job in jobs]  # each population's wall time once
-        wall = sum(read_json(d / "summary.json")["wall_seconds"] for d in first)
+        by_run = {(r["level"], r["seed"]): r for r in rows}  # each population's wall time once: its first run's
+        wall = sum(by_run[level_name(f, g), s]["wall_seconds"] for f, g, s in (job.runs[0] for job in jobs))
         write_json(unit_dir / "summary.json", {"unit": unit.name, "method": unit.method, "family": unit.family,
                                                "alpha": unit.alpha, "transfer_params": unit.transfer_params,
                                                "wall_seconds": round(wall, 1), "runs": rows})
@@ -99,9 +99,10 @@ def study_dvc_yaml(params: dict, root: Path = ROOT) -> str:
     unit between sessions), so those levels are deps of ``tables`` until their unit is a stage.
     """
     stages: dict = {}
-    done = [u for u in plan.units(params) if (root / u.path / "summary.json").exists()]
+    known = plan.units(params)
+    done = [u for u in known if (root / u.path / "summary.json").exists()]
     # the finished levels of a by-level unit not yet complete: in git and in the tables, not yet a stage's output
-    partial = [f"{root}/{u.path}/{lv.name}" for u in plan.units(params) if u not in done
+    partial = [f"{root}/{u.path}/{lv.name}" for u in known if u not in done
                for lv in u.levels if level_done(root / u.path, u, lv.name)]
     for u in done:
         stages[u.name] = {"wdir": "..", "cmd": f"python stages/study_unit.py {u.name}", "deps": UNIT_DEPS,

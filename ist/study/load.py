@@ -16,7 +16,7 @@ from ist.study.plan import format_alpha
 
 @dataclass(frozen=True, eq=False)
 class Run:
-    """One transfer run as the study reads it: its training episodes' success flags and returns."""
+    """One transfer run as the study reads it: its training episodes' success flags, returns and lengths."""
 
     alpha: str
     method: str
@@ -26,6 +26,7 @@ class Run:
     geometry: Mapping[str, float]
     success: np.ndarray
     returns: np.ndarray
+    lengths: np.ndarray
     eval_success_rate: float
     max_steps: int | None
     path: Path
@@ -61,7 +62,7 @@ def load_runs(root: str | Path) -> list[Run]:
     """Every run below the study runs root (layout: this module's docstring); [] when ``root`` is missing.
 
     A run is a ``seed<s>/`` directory with ``summary.json`` and ``episodes.tsv``. Its success
-    flags and returns are read from ``episodes.tsv``; the summary's ``success_rate`` must agree
+    flags, returns and lengths are read from ``episodes.tsv``; the summary's ``success_rate`` must agree
     with them (a ValueError otherwise), and two runs of one (alpha, method, level, seed) are an error.
     """
     root = Path(root)
@@ -83,12 +84,14 @@ def load_runs(root: str | Path) -> list[Run]:
             raise ValueError(f"{episodes_path}: no training episodes")
         success = np.array([int(float(r["success"])) for r in rows], dtype=np.int64)
         returns = np.array([float(r["return"]) for r in rows], dtype=float)
+        lengths = np.array([int(float(r["length"])) for r in rows], dtype=np.int64)
         if "success_rate" in s and abs(float(s["success_rate"]) - success.mean()) > 1e-9:
             raise ValueError(f"{run_dir}: summary.json success_rate {s['success_rate']} disagrees with "
                              f"episodes.tsv ({success.sum()}/{len(success)})")
         seed = int(s.get("seed", _SEED_DIR.match(run_dir.name).group(1)))
         run = Run(alpha=_alpha_of(rel, s), method=str(s["method"]), family=str(s["family"]), level=str(s["level"]),
                   seed=seed, geometry=dict(s.get("geometry", {})), success=success, returns=returns,
+                  lengths=lengths,
                   eval_success_rate=float(s.get("eval_success_rate", math.nan)),
                   max_steps=int(s["max_steps"]) if "max_steps" in s else None, path=run_dir, summary=s)
         key = (run.alpha, run.method, run.level, run.seed)

@@ -11,7 +11,7 @@ import math
 from dataclasses import dataclass
 from typing import Any, Mapping, Sequence
 
-from ist.params import FAMILIES, METHODS, level_name
+from ist.params import FAMILIES, METHODS, ParamError, level_name
 from ist.report import level_label
 
 #: member env steps per second of a unit training at 1 thread beside another unit (fp32, everything
@@ -123,8 +123,6 @@ def units(params: Mapping[str, Any], *, seeds: Sequence[int] | None = None, epis
     them unset). ``arm_alpha=None`` leaves the arm out. Each unit trains ``len(levels) * len(seeds)`` members.
     """
     if "study" not in params:
-        from ist.params import ParamError
-
         raise ParamError("params.yaml has no study group (study.seeds, study.episodes, ...): see params.yaml")
     st = params["study"]
     seeds = list(st["seeds"] if seeds is None else seeds)
@@ -146,11 +144,12 @@ def units(params: Mapping[str, Any], *, seeds: Sequence[int] | None = None, epis
         for m in methods:
             if m not in METHODS:
                 raise ValueError(f"unknown method {m!r}; allowed: {', '.join(METHODS)}")
+            levels = tuple(study_levels(params, [fam]))
             out.append(Unit(name=f"{alpha}-{m}-{fam}", method=m, family=fam, alpha=alpha, seeds=tuple(seeds),
-                            episodes=episodes, levels=tuple(study_levels(params, [fam])),
+                            episodes=episodes, levels=levels,
                             max_steps=episode_cap(tp, m), eval_episodes=int(tp.get("eval_episodes", 5)),
                             evals=1 if m == "sac" else 2, threads=threads,
-                            shards=len(params["envs"][fam]["levels"]) if m in by_level else 1))
+                            shards=len(levels) if m in by_level else 1))
     return out
 
 
@@ -165,8 +164,6 @@ def unit_params(params: Mapping[str, Any], unit: Unit) -> dict[str, Any]:
 
 def find_unit(params: Mapping[str, Any], name: str) -> Unit:
     """The unit called ``name`` (``auto-ist-hch``); a ParamError lists the allowed names."""
-    from ist.params import ParamError
-
     known = units(params)
     for u in known:
         if u.name == name:

@@ -49,6 +49,14 @@ def _method_key(method: str) -> tuple:
     return (METHODS.index(method), method) if method in METHODS else (len(METHODS), method)
 
 
+def _by_cell(runs: Iterable[Run]) -> dict[tuple[str, str, str], list[Run]]:
+    """The runs of each (alpha, method, level), each cell's runs in seed order."""
+    cells: dict[tuple[str, str, str], list[Run]] = {}
+    for r in runs:
+        cells.setdefault((r.alpha, r.method, r.level), []).append(r)
+    return {k: sorted(rs, key=lambda r: r.seed) for k, rs in cells.items()}
+
+
 def study_table(runs: Iterable[Run], *, n_boot: int = N_BOOT, seed: int = 0, level: float = CI_LEVEL,
                 resample: str = "seeds+episodes") -> pd.DataFrame:
     """``reports/study/table.csv``: one row per method x level x temperature present in ``runs``.
@@ -60,12 +68,8 @@ def study_table(runs: Iterable[Run], *, n_boot: int = N_BOOT, seed: int = 0, lev
     run's mean training return. Rates are fractions in [0, 1]. Rows ordered by temperature (auto
     first), method (ist, pst, pss, sac), family and level as in Table 1.
     """
-    cells: dict[tuple, list[Run]] = {}
-    for r in runs:
-        cells.setdefault((r.alpha, r.method, r.level), []).append(r)
     rows = []
-    for (alpha, method, lvl), rs in cells.items():
-        rs = sorted(rs, key=lambda r: r.seed)
+    for (alpha, method, lvl), rs in _by_cell(runs).items():
         lo, hi = bootstrap_ci([r.success for r in rs], level=level, n_boot=n_boot, seed=seed, resample=resample)
         rows.append({"method": method, "family": rs[0].family, "level": lvl, "alpha": alpha, "seeds": len(rs),
                      "episodes": min(r.episodes for r in rs),
@@ -92,15 +96,12 @@ def differences(runs: Iterable[Run], *, n_boot: int = N_BOOT, seed: int = 0, lev
     resampled on their own (:func:`ist.study.bootstrap.bootstrap_difference_ci`). A row only where
     both methods have runs. Ordered as the table: temperature, family and level, then method.
     """
-    cells: dict[tuple, list[Run]] = {}
-    for r in runs:
-        cells.setdefault((r.alpha, r.level, r.method), []).append(r)
+    cells = _by_cell(runs)
     rows = []
-    for (alpha, lvl, method), rs in cells.items():
-        ref = cells.get((alpha, lvl, reference))
+    for (alpha, method, lvl), rs in cells.items():
+        ref = cells.get((alpha, reference, lvl))
         if method == reference or not ref:
             continue
-        ref, rs = sorted(ref, key=lambda r: r.seed), sorted(rs, key=lambda r: r.seed)
         lo, hi = bootstrap_difference_ci([r.success for r in ref], [r.success for r in rs], level=level,
                                          n_boot=n_boot, seed=seed, resample=resample)
         rows.append({"family": rs[0].family, "level": lvl, "alpha": alpha, "versus": method,
@@ -123,15 +124,9 @@ def success_within(runs: Iterable[Run], steps: int) -> pd.DataFrame:
     """
     if steps < 1:
         raise ValueError(f"steps must be >= 1, got {steps}")
-    groups: dict[tuple, list[Run]] = {}
-    for r in runs:
-        groups.setdefault((r.alpha, r.method, r.level), []).append(r)
     rows = []
-    for (alpha, method, level), rs in groups.items():
-        within = []
-        for r in rs:
-            ep = pd.read_csv(r.path / "episodes.tsv", sep="\t")
-            within.append(float(((ep["success"] == 1) & (ep["length"] <= steps)).mean()))
+    for (alpha, method, level), rs in _by_cell(runs).items():
+        within = [float(((r.success == 1) & (r.lengths <= steps)).mean()) for r in rs]
         rows.append({"method": method, "family": rs[0].family, "level": level, "alpha": alpha, "seeds": len(rs),
                      "steps": steps, "success_rate": float(np.mean([r.success_rate for r in rs])),
                      "success_within": float(np.mean(within)), "_key": (_alpha_key(alpha), _level_key(rs[0]),
