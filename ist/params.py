@@ -164,9 +164,9 @@ RAY_MIN_OBJECT_STORE = 75 * 1024 * 1024  # Ray refuses a smaller object store (r
 
 def _method_subset(key: str, v: Any) -> list[str]:
     """A list of distinct methods, possibly empty (study.by_level)."""
-    if v == []:
-        return []
-    return _methods(key, v)
+    if not isinstance(v, list):
+        raise ParamError(f"{key} must be a list (possibly empty) drawn from {', '.join(METHODS)}, got {v!r}")
+    return _methods(key, v) if v else []
 
 
 def _families(key: str, v: Any) -> list[str]:

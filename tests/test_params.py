@@ -85,7 +85,8 @@ def test_shipped_params_are_valid_and_select_the_hch_levels():
     ("transfer.max_steps", {"ist": 500, "pst": 500, "pss": 0, "sac": 500},
      r"transfer\.max_steps\.pss must be an integer >= 1, got 0$"),
     ("transfer.max_steps", {"ist": 500, "pst": 500, "pss": 1000.0, "sac": 500},
-     r"transfer\.max_steps\.pss must be an integer >= 1, got 1000\.0$"),
+     r"transfer\.max_steps\.pss must be an integer >= 1, got 1000\.0$"),    ("study.by_level", "pss", r"study\.by_level must be a list \(possibly empty\) drawn from ist, pst, pss, sac, got 'pss'"),
+    ("study.by_level", ["pss", "ppo"], r"study\.by_level: unknown method 'ppo'; allowed: ist, pst, pss, sac"),
 ])
 def test_bad_values_name_the_key_and_what_is_allowed(path, value, message):
     with pytest.raises(ParamError, match=message):
