@@ -104,9 +104,11 @@ study:             # the study (stages/study_unit.py, study/dvc.yaml): Table 1 w
   arm_families: [hch]
   threads: 1             # torch threads a unit trains with (transfer.threads): two units side by side fill a 2-core
                          # CPU; a unit trains its runs (levels x seeds) as one population
-  by_level: [pss]        # methods whose units train one population a level instead (transfer.shards = the levels),
-                         # each level written when done: PSS's unit (1,000-step episodes, ~3.5 h) is longer than a
-                         # session, and a fresh checkout resumes it at the first level not yet in git
+  by_level: [ist, pst, pss, sac]  # methods whose units train one population a level instead (transfer.shards = the
+                         # levels), each level written when done: a unit of one population (~2 h; PSS ~3.5 h) fits a
+                         # session badly, a level (25-60 min) packs both cores, and a fresh checkout resumes a unit at
+                         # its first level not yet in git. The HCH units of IST, PST, SAC and auto-ist-hca ran as one
+                         # population of 9 (their summaries: members 9, shards 1)
 
 envs:              # Table 1 levels: the geometry of each target family
   hch: {levels: [{d: 2.2, h: 0.3}, {d: 3.2, h: 0.3}, {d: 3.2, h: 0.35}]}   # finish line d, hurdle height h (m)

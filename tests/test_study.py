@@ -177,16 +177,26 @@ def test_units_cover_the_grid_and_the_arm(params):
     with pytest.raises(ParamError, match="params.yaml has no study group"):
         study.units({k: v for k, v in params.items() if k != "study"})
     assert next(u for u in us if u.name == "0.5-sac-hch").transfer_params == {
-        "env": "hch", "methods": ["sac"], "seeds": [0, 1, 2], "episodes": 150, "shards": 1, "threads": 1, "alpha": 0.5}
+        "env": "hch", "methods": ["sac"], "seeds": [0, 1, 2], "episodes": 150, "shards": 3, "threads": 1, "alpha": 0.5}
 
 
 def test_committed_units_were_trained_at_the_params_their_plan_gives_now(params):
-    """Every unit in git recorded the transfer params that the current plan gives it (a frozen unit stays valid)."""
+    """Every unit in git recorded the transfer params that the current plan gives it (a frozen unit stays valid).
+
+    Only the arrangement may differ: ``shards`` (one population of all levels, or one a level, as
+    ``study.by_level`` said when the unit ran), since each member trains as a run alone would
+    (tests/test_transfer.py::test_runs_trained_as_one_population_match_runs_alone).
+    """
     done = sorted(Path(__file__).resolve().parents[1].glob("study/runs/alpha-*/*/*/summary.json"))
     for f in done:
         rec = json.loads(f.read_text())
-        assert rec["transfer_params"] == plan.find_unit(params, rec["unit"]).transfer_params, rec["unit"]
-        assert len(rec["runs"]) == plan.find_unit(params, rec["unit"]).members
+        unit = plan.find_unit(params, rec["unit"])
+        drop = lambda tp: {k: v for k, v in tp.items() if k != "shards"}  # noqa: E731
+        assert drop(rec["transfer_params"]) == drop(unit.transfer_params), rec["unit"]
+        shards = rec["transfer_params"]["shards"]
+        assert shards in (1, len(unit.levels)), rec["unit"]
+        assert len(rec["runs"]) == unit.members
+        assert {r["members"] for r in rec["runs"]} == {unit.members // shards}, rec["unit"]
 
 
 def test_estimate_minutes_on_known_numbers(params):
