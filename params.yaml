@@ -100,8 +100,8 @@ study:             # the study (stages/study_unit.py, study/dvc.yaml): Table 1 w
                    # tracks it; a unit trains as transfer would at the params above with these keys in place
   seeds: [0, 1, 2]       # every unit's seeds (transfer.seeds)
   episodes: 150          # training episodes a run (transfer.episodes)
-  arm_alpha: 0.5         # the temperature arm: the authors' fixed transfer.alpha, on arm_families
-  arm_families: [hch]
+  arm_alpha: 0.5         # the temperature arm: the authors' fixed transfer.alpha, on arm_levels
+  arm_levels: [hch_d2.2_h0.3]  # the arm's levels by name (a unit a method and family, on these levels only)
   threads: 1             # torch threads a unit trains with (transfer.threads): two units side by side fill a 2-core
                          # CPU; a unit trains its runs (levels x seeds) as one population
   by_level: [ist, pst, pss, sac]  # methods whose units train one population a level instead (transfer.shards = the

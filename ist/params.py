@@ -169,9 +169,14 @@ def _method_subset(key: str, v: Any) -> list[str]:
     return _methods(key, v) if v else []
 
 
-def _families(key: str, v: Any) -> list[str]:
-    if not isinstance(v, list) or not v or any(f not in FAMILIES for f in v) or len(set(v)) != len(v):
-        raise ParamError(f"{key} must be a non-empty list of distinct families from {', '.join(FAMILIES)}, got {v!r}")
+def _level_names(key: str, v: Any) -> list[str]:
+    """A non-empty list of distinct level names (study.arm_levels).
+
+    Not checked against ``envs`` here, so that a transfer experiment may change the levels without
+    touching the study: :func:`ist.study.plan.units` refuses an arm level that envs lacks.
+    """
+    if not isinstance(v, list) or not v or any(not isinstance(n, str) for n in v) or len(set(v)) != len(v):
+        raise ParamError(f"{key} must be a non-empty list of distinct level names such as hch_d2.2_h0.3, got {v!r}")
     return v
 
 
@@ -287,7 +292,7 @@ SCHEMA: dict[str, Any] = {
         "seeds": _seeds,
         "episodes": _int(1),
         "arm_alpha": _float(0, lo_open=True),
-        "arm_families": _families,
+        "arm_levels": _level_names,  # the levels of the temperature arm, by name (level_name)
         "threads": _int(1),
         "by_level": _method_subset,  # methods whose units train one population a level (ist.study.plan.Unit)
     },

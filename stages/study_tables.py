@@ -43,15 +43,17 @@ def main(root: str | Path = "study/runs", out: str | Path = "reports/study", par
                study.success_within(runs, window).to_csv(index=False, float_format="%.6g"))
     write_text(out / "table.md", study.study_markdown(table, levels, expected, runs, caps=caps, diffs=diffs,
                                                       arm_alpha=params["study"]["arm_alpha"],
-                                                      arm_families=params["study"]["arm_families"]))
+                                                      arm_levels=params["study"]["arm_levels"]))
     write_json(out / "metrics.json", study.flat_metrics(table))
 
     arm = study.format_alpha(params["study"]["arm_alpha"])
     with pipeline.output_dir(out / "figures") as fig:
         for alpha in ("auto", arm):
-            fams = FAMILIES if alpha == "auto" else params["study"]["arm_families"]
-            for fam in fams:
-                fam_levels = [lv for lv in levels if lv.family == fam]
+            shown = levels if alpha == "auto" else [lv for lv in levels if lv.name in params["study"]["arm_levels"]]
+            for fam in FAMILIES:
+                fam_levels = [lv for lv in shown if lv.family == fam]
+                if not fam_levels:  # a family with no arm level
+                    continue
                 ret_png, succ_png = study.figure_files(alpha, fam)
                 study.plot_curves(runs, fam_levels, fig / ret_png, kind="return", alpha=alpha)
                 study.plot_curves(runs, fam_levels, fig / succ_png, kind="success", alpha=alpha)

@@ -85,7 +85,10 @@ def test_shipped_params_are_valid_and_select_the_hch_levels():
     ("transfer.max_steps", {"ist": 500, "pst": 500, "pss": 0, "sac": 500},
      r"transfer\.max_steps\.pss must be an integer >= 1, got 0$"),
     ("transfer.max_steps", {"ist": 500, "pst": 500, "pss": 1000.0, "sac": 500},
-     r"transfer\.max_steps\.pss must be an integer >= 1, got 1000\.0$"),    ("study.by_level", "pss", r"study\.by_level must be a list \(possibly empty\) drawn from ist, pst, pss, sac, got 'pss'"),
+     r"transfer\.max_steps\.pss must be an integer >= 1, got 1000\.0$"),
+    ("study.by_level", "pss", r"study\.by_level must be a list \(possibly empty\) drawn from ist, pst, pss, sac, got 'pss'"),
+    ("study.arm_levels", [], r"study\.arm_levels must be a non-empty list of distinct level names such as hch_d2\.2_h0\.3, got \[\]$"),
+    ("study.arm_levels", ["hch_d2.2_h0.3", 3], r"study\.arm_levels must be a non-empty list of distinct level names"),
     ("study.by_level", ["pss", "ppo"], r"study\.by_level: unknown method 'ppo'; allowed: ist, pst, pss, sac"),
 ])
 def test_bad_values_name_the_key_and_what_is_allowed(path, value, message):
@@ -188,3 +191,13 @@ def test_milestones_end_episodes(milestones, bad):
         validate(p)
     ok = _with("pretrain.milestones", [250, 50_000, 100_000], "pretrain.steps", 100_000)
     assert validate(ok)["pretrain"]["milestones"] == [250, 50_000, 100_000]  # one at the end: the final measurement
+
+
+def test_envs_levels_may_change_without_the_study_but_the_study_then_refuses_its_arm():
+    """A transfer experiment's levels are the transfer's business: study.arm_levels is checked where the study is planned."""
+    from ist.study import plan
+
+    p = validate(_with("envs.hch.levels", [{"d": 2.5, "h": 0.3}]))
+    assert [level_name(f, g) for f, g in target_levels(p)] == ["hch_d2.5_h0.3"]
+    with pytest.raises(ParamError, match=r"^study\.arm_levels: unknown level 'hch_d2\.2_h0\.3'; allowed: hch_d2\.5_h0\.3, hca_u8"):
+        plan.units(p)

@@ -14,6 +14,7 @@ import pytest
 from ist import study
 from ist.io import read_json, write_json, write_tsv
 from ist.params import ParamError, level_name, load
+from ist.runs import plan as run_plan
 from ist.study import plan
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -167,7 +168,8 @@ def test_units_cover_the_grid_and_the_arm(params):
     cells = {(u.method, lv.name, s) for u in main for lv in u.levels for s in u.seeds}
     assert len(cells) == 4 * 9 * 3
     assert {(u.method, lv.family) for u in arm for lv in u.levels} == {(m, "hch") for m in study.METHODS}
-    assert sum(u.members for u in arm) == 4 * 3 * 3
+    assert sum(u.members for u in arm) == 4 * 1 * 3  # the arm: one level (HCH d=2.2 h=0.3), 3 seeds
+    assert {lv.name for u in arm for lv in u.levels} == {"hch_d2.2_h0.3"}
     assert all(u.episodes >= 150 and len(u.seeds) >= 3 for u in us)
     pss = next(u for u in us if u.name == "auto-pss-hca")
     assert pss.max_steps == 1000 and pss.path == "alpha-auto/pss/hca" and pss.members == 9
@@ -177,7 +179,23 @@ def test_units_cover_the_grid_and_the_arm(params):
     with pytest.raises(ParamError, match="params.yaml has no study group"):
         study.units({k: v for k, v in params.items() if k != "study"})
     assert next(u for u in us if u.name == "0.5-sac-hch").transfer_params == {
-        "env": "hch", "methods": ["sac"], "seeds": [0, 1, 2], "episodes": 150, "shards": 3, "threads": 1, "alpha": 0.5}
+        "env": "hch", "methods": ["sac"], "seeds": [0, 1, 2], "episodes": 150, "shards": 1, "threads": 1, "alpha": 0.5}
+
+
+def test_an_arm_unit_trains_its_arm_levels_only(params):
+    """The arm's unit trains the transfer stage's plan on its levels alone; the main units on all three."""
+    arm = plan.find_unit(params, "0.5-ist-hch")
+    up = plan.unit_params(params, arm)
+    assert up["envs"]["hch"]["levels"] == [{"d": 2.2, "h": 0.3}] and up["transfer"]["alpha"] == 0.5
+    assert [(lv, s) for _, lv, s in run_plan(up)] == [({"d": 2.2, "h": 0.3}, s) for s in (0, 1, 2)]
+    main = plan.unit_params(params, plan.find_unit(params, "auto-ist-hch"))
+    assert main["envs"] == params["envs"] and len(run_plan(main)) == 9
+    # levels of two families: a unit a method and family, each on its own arm levels, in the table's order
+    two = study.units(params, arm_levels=["hcu_h0.3", "hch_d3.2_h0.35", "hch_d2.2_h0.3"], methods=["pst"])
+    assert [(u.name, [lv.name for lv in u.levels]) for u in two if u.alpha == "0.5"] == [
+        ("0.5-pst-hch", ["hch_d2.2_h0.3", "hch_d3.2_h0.35"]), ("0.5-pst-hcu", ["hcu_h0.3"])]
+    with pytest.raises(ParamError, match=r"study\.arm_levels: unknown level 'hch_d9'; allowed: hch_d2\.2_h0\.3, "):
+        study.units(params, arm_levels=["hch_d9"])
 
 
 def test_committed_units_were_trained_at_the_params_their_plan_gives_now(params):
@@ -289,10 +307,10 @@ def test_table_markdown_layout(tmp_path, params):
     assert beside[4].startswith("| *IST, paper* | *93.2* |") and "*—*" in beside[10]  # SAC on HCH h=0.35
     assert len(beside) == 3 + 8
     full = study.study_markdown(table, levels, study.units(params), runs, caps=params["transfer"]["max_steps"],
-                                arm_alpha=params["study"]["arm_alpha"], arm_families=params["study"]["arm_families"])
+                                arm_alpha=params["study"]["arm_alpha"], arm_levels=params["study"]["arm_levels"])
     assert "## Temperature fixed at 0.5" in full and "two-level percentile bootstrap" in full
     assert "Units not run yet (13 of 16)" in full and "auto-pst-hch" in full
-    assert "0.5-ist-hch (2 of 9 runs)" in full
+    assert "0.5-ist-hch (2 of 3 runs)" in full  # the arm: one level x 3 seeds
     assert "auto-sac-hch_d3.2_h0.35 (4 episodes)" in full  # fewer training episodes than the planned 150
 
 

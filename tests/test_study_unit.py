@@ -21,7 +21,7 @@ ROOT = Path(__file__).resolve().parents[1]
 PARAMS = yaml.safe_load((ROOT / "params.yaml").read_text())
 TINY = {"eval_episodes": 1, "max_steps": 30, "hidden_sizes": [32, 32], "batch_size": 16, "buffer_size": 400,
         "learning_starts": 20, "checkpoint_every": 1000}
-STUDY = {"seeds": [0, 1], "episodes": 3, "arm_alpha": 0.5, "arm_families": ["hch"], "threads": 1, "by_level": []}
+STUDY = {"seeds": [0, 1], "episodes": 3, "arm_alpha": 0.5, "arm_levels": ["hch_d2.2_h0.3"], "threads": 1, "by_level": []}
 LEVELS = ["hch_d2.2_h0.3", "hch_d3.2_h0.3", "hch_d3.2_h0.35"]
 
 

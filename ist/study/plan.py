@@ -58,7 +58,7 @@ def study_levels(params: Mapping[str, Any], families: Sequence[str] = FAMILIES) 
 
 @dataclass(frozen=True)
 class Unit:
-    """One study unit: one method on the levels of one family, all seeds.
+    """One study unit: one method on the levels of one family (in the arm: its arm levels), all seeds.
 
     It trains as the transfer stage would with :attr:`transfer_params` in place: one population of
     all its runs (levels x seeds, ``transfer.shards: 1``) with ``threads`` torch threads. One
@@ -114,13 +114,15 @@ def episode_cap(tp: Mapping[str, Any], method: str) -> int:
 
 def units(params: Mapping[str, Any], *, seeds: Sequence[int] | None = None, episodes: int | None = None,
           methods: Sequence[str] = METHODS, families: Sequence[str] = FAMILIES, arm_alpha: float | None | str = "study",
-          arm_families: Sequence[str] | None = None, threads: int | None = None) -> list[Unit]:
+          arm_levels: Sequence[str] | None = None, threads: int | None = None) -> list[Unit]:
     """The study's units: ``methods`` x ``families`` at ``alpha: auto``, then the arm at ``arm_alpha``.
 
     ``params`` is the loaded params.yaml (``envs`` gives the levels; ``transfer.max_steps`` the
     episode caps; ``transfer.eval_episodes`` the evaluation episodes; ``study`` the seeds, episodes,
     arm, threads and the methods trained a level at a time, ``by_level``, where the keywords leave
-    them unset). ``arm_alpha=None`` leaves the arm out. Each unit trains ``len(levels) * len(seeds)`` members.
+    them unset). ``arm_alpha=None`` leaves the arm out. The arm's units are one a method and family
+    that has a level in ``arm_levels`` (names as :func:`ist.params.level_name` writes them), on those
+    levels only. Each unit trains ``len(levels) * len(seeds)`` members.
     """
     if "study" not in params:
         raise ParamError("params.yaml has no study group (study.seeds, study.episodes, ...): see params.yaml")
@@ -128,7 +130,7 @@ def units(params: Mapping[str, Any], *, seeds: Sequence[int] | None = None, epis
     seeds = list(st["seeds"] if seeds is None else seeds)
     episodes = int(st["episodes"] if episodes is None else episodes)
     arm_alpha = st["arm_alpha"] if arm_alpha == "study" else arm_alpha
-    arm_families = list(st["arm_families"] if arm_families is None else arm_families)
+    arm_levels = list(st["arm_levels"] if arm_levels is None else arm_levels)
     threads = int(st["threads"] if threads is None else threads)
     by_level = set(st["by_level"])
     if len(seeds) < 1 or len(set(seeds)) != len(seeds):
@@ -136,15 +138,23 @@ def units(params: Mapping[str, Any], *, seeds: Sequence[int] | None = None, epis
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
     tp = params["transfer"]
-    grid = [("auto", fam) for fam in families]
+    grid = [("auto", tuple(study_levels(params, [fam]))) for fam in families]
     if arm_alpha is not None:
-        grid += [(format_alpha(arm_alpha), fam) for fam in arm_families]
+        known = study_levels(params)
+        unknown = [n for n in arm_levels if n not in {lv.name for lv in known}]
+        if unknown:
+            raise ParamError(f"study.arm_levels: unknown level {unknown[0]!r}; allowed: "
+                             f"{', '.join(lv.name for lv in known)}")
+        grid += [(format_alpha(arm_alpha), tuple(lv for lv in known if lv.family == fam and lv.name in arm_levels))
+                 for fam in FAMILIES]
     out = []
-    for alpha, fam in grid:
+    for alpha, levels in grid:
+        if not levels:  # a family with no arm level
+            continue
+        fam = levels[0].family
         for m in methods:
             if m not in METHODS:
                 raise ValueError(f"unknown method {m!r}; allowed: {', '.join(METHODS)}")
-            levels = tuple(study_levels(params, [fam]))
             out.append(Unit(name=f"{alpha}-{m}-{fam}", method=m, family=fam, alpha=alpha, seeds=tuple(seeds),
                             episodes=episodes, levels=levels,
                             max_steps=episode_cap(tp, m), eval_episodes=int(tp.get("eval_episodes", 5)),
@@ -159,6 +169,8 @@ def unit_params(params: Mapping[str, Any], unit: Unit) -> dict[str, Any]:
 
     out = copy.deepcopy(dict(params))
     out["transfer"] = {**out["transfer"], **unit.transfer_params}
+    # the unit's levels of its family (all of them, or the arm's): transfer.env trains every level of envs
+    out["envs"][unit.family] = {**out["envs"][unit.family], "levels": [dict(lv.geometry) for lv in unit.levels]}
     return validate(out)
 
 

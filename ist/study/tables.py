@@ -238,7 +238,7 @@ BOOTSTRAP_SENTENCE = (
 
 def study_markdown(table: pd.DataFrame, levels: Sequence[Level], expected: Sequence[Unit], runs: Sequence[Run],
                    *, caps: Mapping[str, int], arm_alpha: Any,
-                   arm_families: Sequence[str], diffs: pd.DataFrame | None = None) -> str:
+                   arm_levels: Sequence[str], diffs: pd.DataFrame | None = None) -> str:
     """``reports/study/table.md``: the main block (``alpha: auto``), the arm's block, and what is missing."""
     seeds = sorted({s for u in expected for s in u.seeds})
     episodes = sorted({u.episodes for u in expected})
@@ -257,7 +257,7 @@ def study_markdown(table: pd.DataFrame, levels: Sequence[Level], expected: Seque
         beside_paper_markdown(table, levels, alpha="auto"),
         f"## Temperature fixed at {arm} (transfer.alpha: {arm}, the authors' value)",
         "",
-        table_markdown(table, [lv for lv in levels if lv.family in arm_families], alpha=arm),
+        table_markdown(table, [lv for lv in levels if lv.name in arm_levels], alpha=arm),
     ]
     if diffs is not None:
         parts += [
