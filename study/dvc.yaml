@@ -77,6 +77,7 @@ stages:
     - study/runs/alpha-auto/pst/hch
     - study/runs/alpha-auto/pss/hch
     - study/runs/alpha-auto/sac/hch
+    - study/runs/alpha-auto/pss/hca/hca_u8
     - data/skills
     - data/collect
     params:
