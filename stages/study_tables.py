@@ -3,6 +3,7 @@
 Reads the study runs root (default study/runs; layout in ist/study.py) and writes
   reports/study/table.csv      one row per method x level x temperature (DESIGN.md's contract)
   reports/study/differences.csv  IST minus each other method per level x temperature, with its 95 % interval
+  reports/study/temperature.csv  each method at the arm's fixed alpha minus itself at auto, per arm level, with its interval
   reports/study/success_within.csv  per method x level: training episodes that succeeded within the shortest cap (500 steps; PSS's is 1,000)
   reports/study/table.md       Table 1's layout: alpha auto beside the paper, IST's differences, the alpha 0.5 arm, coverage
   reports/study/metrics.json   flat: <alpha>.<method>.<level>.{success_rate,ci_low,ci_high,mean_return,seeds,episodes}
@@ -38,10 +39,12 @@ def main(root: str | Path = "study/runs", out: str | Path = "reports/study", par
     diffs = study.differences(runs, n_boot=n_boot)
     write_text(out / "table.csv", table.to_csv(index=False, float_format="%.6g"))
     write_text(out / "differences.csv", diffs.to_csv(index=False, float_format="%.6g"))
+    temps = study.temperature_differences(runs, params["study"]["arm_alpha"], n_boot=n_boot)
+    write_text(out / "temperature.csv", temps.to_csv(index=False, float_format="%.6g"))
     window = min(caps.values())  # the shortest episode cap: every method's successes on the same window
     write_text(out / "success_within.csv",
                study.success_within(runs, window).to_csv(index=False, float_format="%.6g"))
-    write_text(out / "table.md", study.study_markdown(table, levels, expected, runs, caps=caps, diffs=diffs,
+    write_text(out / "table.md", study.study_markdown(table, levels, expected, runs, caps=caps, diffs=diffs, temps=temps,
                                                       arm_alpha=params["study"]["arm_alpha"],
                                                       arm_levels=params["study"]["arm_levels"]))
     write_json(out / "metrics.json", study.flat_metrics(table))

@@ -115,7 +115,7 @@ def study_dvc_yaml(params: dict, root: Path = ROOT) -> str:
         "params": ["study", "envs", "transfer.max_steps", "transfer.eval_episodes", "transfer.input_clip",
                    "transfer.skill_obs"],
         "outs": [{f"reports/study/{f}": {"cache": False}} for f in ("table.csv", "differences.csv", "table.md",
-                                                                      "success_within.csv")]
+                                                                      "success_within.csv", "temperature.csv")]
         + [{"reports/study/figures": {"cache": False, "persist": True}}],
         "metrics": [{"reports/study/metrics.json": {"cache": False}}]}
     stages["skills_alone"] = {

@@ -96,6 +96,8 @@ stages:
         cache: false
     - reports/study/success_within.csv:
         cache: false
+    - reports/study/temperature.csv:
+        cache: false
     - reports/study/figures:
         cache: false
         persist: true

@@ -147,6 +147,31 @@ def test_differences_table_and_verdicts(tmp_path, params):
     assert md[3].count(study.MISSING_CELL) == 9
 
 
+def test_temperature_differences_compare_each_method_with_itself_at_auto(tmp_path, params):
+    """The arm (0.5) minus auto, per method and arm level: IST 0.5 - 0.583; SAC always at 0.5, never at auto."""
+    root = fake_root(tmp_path)
+    for seed in (0, 1):
+        write_run(root, "0.5", "sac", "hch", HCH[0], seed, [1, 1, 1, 1])
+    runs = study.load_runs(root)
+    temps = study.temperature_differences(runs, 0.5, n_boot=2000)
+    assert tuple(temps.columns) == study.TEMPERATURE_COLUMNS
+    assert list(temps["method"]) == ["ist", "sac"] and set(temps["level"]) == {"hch_d2.2_h0.3"}  # only where both ran
+    assert set(temps["alpha"]) == {"0.5"}
+    assert np.allclose(temps["difference"], [0.5 - (0.5 + 1.0 + 0.25) / 3, 1.0])
+    arm = [r.success for r in sorted(runs, key=lambda r: r.seed) if (r.alpha, r.method) == ("0.5", "ist")]
+    auto = [r.success for r in sorted(runs, key=lambda r: r.seed)
+            if (r.alpha, r.method, r.level) == ("auto", "ist", "hch_d2.2_h0.3")]
+    assert (temps["ci_low"][0], temps["ci_high"][0]) == study.bootstrap_difference_ci(arm, auto, n_boot=2000)
+    assert (temps["ci_low"][1], temps["ci_high"][1]) == (1.0, 1.0)  # every episode at 0.5, none at auto
+    assert len(study.temperature_differences(runs, "auto")) == 0 and len(study.temperature_differences(runs, 0.7)) == 0
+    arm_levels = [lv for lv in study.study_levels(params) if lv.name == "hch_d2.2_h0.3"]
+    md = study.temperature_markdown(temps, arm_levels, 0.5).splitlines()
+    assert [line.split(" | ")[0] for line in md[3:]] == ["| IST: 0.5 − auto", "| PST: 0.5 − auto",
+                                                        "| PSS: 0.5 − auto", "| SAC: 0.5 − auto"]
+    assert md[3].endswith(": cannot tell |") and md[3].split(" | ")[1].startswith("-8.3 [")
+    assert md[6] == "| SAC: 0.5 − auto | +100.0 [+100.0, +100.0]: 0.5 higher |" and md[4].endswith(study.MISSING_CELL + " |")
+
+
 def test_success_within_counts_only_successes_inside_the_window(tmp_path):
     runs = study.load_runs(fake_root(tmp_path))  # every episode 100 steps long
     at = study.success_within(runs, 100)
@@ -384,6 +409,9 @@ def test_stage_end_to_end(tmp_path):
     assert "| *IST, paper* |" in md and "Units not run yet" in md and "| IST − SAC | +58.3 [" in md
     diffs = pd.read_csv(out / "differences.csv", dtype={"alpha": str})
     assert tuple(diffs.columns) == study.DIFFERENCE_COLUMNS and len(diffs) == 3
+    temps = pd.read_csv(out / "temperature.csv", dtype={"alpha": str})  # IST: the one method at both temperatures
+    assert tuple(temps.columns) == study.TEMPERATURE_COLUMNS and list(temps["method"]) == ["ist"]
+    assert "| IST: 0.5 − auto | -8.3 [" in md
     metrics = json.loads((out / "metrics.json").read_text())
     assert all(isinstance(v, (int, float)) for v in metrics.values()) and len(metrics) == 7 * 6
     figs = sorted(f.name for f in (out / "figures").iterdir())

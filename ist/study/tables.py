@@ -113,6 +113,49 @@ def differences(runs: Iterable[Run], *, n_boot: int = N_BOOT, seed: int = 0, lev
     return df[list(DIFFERENCE_COLUMNS)]
 
 
+#: ``reports/study/temperature.csv``'s columns: each method at the arm's fixed alpha against itself at auto.
+TEMPERATURE_COLUMNS = ("method", "family", "level", "alpha", "difference", "ci_low", "ci_high")
+
+
+def temperature_differences(runs: Iterable[Run], arm_alpha: Any, *, n_boot: int = N_BOOT, seed: int = 0,
+                            level: float = CI_LEVEL, resample: str = "seeds+episodes") -> pd.DataFrame:
+    """``reports/study/temperature.csv``: each method's success rate at ``arm_alpha`` minus its rate at ``auto``.
+
+    One row a method and level that has runs at both temperatures (the arm's levels), with the 95 %
+    interval of the difference from the same two-level bootstrap as :func:`differences` (each
+    temperature's seeds and episodes resampled on their own). Ordered as the table: level, then method.
+    """
+    arm = format_alpha(arm_alpha)
+    cells = _by_cell(runs)
+    rows = []
+    for (alpha, method, lvl), rs in cells.items():
+        auto = cells.get(("auto", method, lvl))
+        if alpha != arm or arm == "auto" or not auto:
+            continue
+        lo, hi = bootstrap_difference_ci([r.success for r in rs], [r.success for r in auto], level=level,
+                                         n_boot=n_boot, seed=seed, resample=resample)
+        rows.append({"method": method, "family": rs[0].family, "level": lvl, "alpha": arm,
+                     "difference": float(np.mean([r.success_rate for r in rs]) - np.mean([r.success_rate for r in auto])),
+                     "ci_low": lo, "ci_high": hi, "_key": (_level_key(rs[0]), _method_key(method))})
+    if not rows:
+        return pd.DataFrame({c: pd.Series(dtype=object) for c in TEMPERATURE_COLUMNS})
+    df = pd.DataFrame(rows).sort_values("_key", kind="stable").drop(columns="_key").reset_index(drop=True)
+    return df[list(TEMPERATURE_COLUMNS)]
+
+
+def temperature_markdown(temps: pd.DataFrame, levels: Sequence[Level], arm_alpha: Any) -> str:
+    """Each method at the fixed alpha minus itself at auto, in percentage points with its interval and verdict."""
+    arm = format_alpha(arm_alpha)
+    cells = {}
+    for r in temps.itertuples(index=False):
+        word = f"{arm} higher" if r.ci_low > 0 else f"{arm} lower" if r.ci_high < 0 else "cannot tell"
+        cells[(r.method, r.level)] = (f"{100 * r.difference:+.1f} [{100 * r.ci_low:+.1f}, {100 * r.ci_high:+.1f}]: "
+                                      f"{word}")
+    rows = [f"| {METHOD_LABELS.get(m, m)}: {arm} − auto | "
+            + " | ".join(cells.get((m, lv.name), MISSING_CELL) for lv in levels) + " |" for m in METHODS]
+    return "\n".join(_header(levels) + rows) + "\n"
+
+
 def success_within(runs: Iterable[Run], steps: int) -> pd.DataFrame:
     """Per method x level x temperature: the share of training episodes that succeeded within ``steps`` steps.
 
@@ -238,8 +281,10 @@ BOOTSTRAP_SENTENCE = (
 
 def study_markdown(table: pd.DataFrame, levels: Sequence[Level], expected: Sequence[Unit], runs: Sequence[Run],
                    *, caps: Mapping[str, int], arm_alpha: Any,
-                   arm_levels: Sequence[str], diffs: pd.DataFrame | None = None) -> str:
-    """``reports/study/table.md``: the main block (``alpha: auto``), the arm's block, and what is missing."""
+                   arm_levels: Sequence[str], diffs: pd.DataFrame | None = None,
+                   temps: pd.DataFrame | None = None) -> str:
+    """``reports/study/table.md``: the main block (``alpha: auto``), the arm's block (and, given ``temps``, each
+    method's rate at the fixed alpha minus its rate at auto), IST's differences, and what is missing."""
     seeds = sorted({s for u in expected for s in u.seeds})
     episodes = sorted({u.episodes for u in expected})
     cap_text = ", ".join(f"{METHOD_LABELS.get(m, m)} {caps[m]}" for m in METHODS if m in caps)
@@ -259,6 +304,14 @@ def study_markdown(table: pd.DataFrame, levels: Sequence[Level], expected: Seque
         "",
         table_markdown(table, [lv for lv in levels if lv.name in arm_levels], alpha=arm),
     ]
+    if temps is not None:
+        parts += [
+            f"Each method at {arm} minus itself at auto (temperature.csv), in percentage points, with its 95 % interval "
+            f"from the same bootstrap: `{arm} higher` where the interval lies above 0, `{arm} lower` where it lies "
+            "below, `cannot tell` where it holds 0.",
+            "",
+            temperature_markdown(temps, [lv for lv in levels if lv.name in arm_levels], arm),
+        ]
     if diffs is not None:
         parts += [
             "## IST against each method (differences.csv)",
