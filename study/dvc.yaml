@@ -78,6 +78,7 @@ stages:
     - study/runs/alpha-auto/pss/hch
     - study/runs/alpha-auto/sac/hch
     - study/runs/alpha-auto/pss/hca/hca_u8
+    - study/runs/alpha-auto/pss/hca/hca_u13.76
     - data/skills
     - data/collect
     params:
