@@ -458,3 +458,36 @@ def test_skills_alone_holds_each_skill_for_the_whole_episode(tmp_path, params):
     env.close()
     md = sa.skills_alone_markdown(rows, {}).splitlines()
     assert md[0].startswith("**Primitive skills**") and len([m for m in md if m.startswith("| ")]) == 2 * 1 + 6 + 3
+
+
+@pytest.mark.parametrize("page", ["README.md", "docs/results.md"])
+def test_the_pages_study_block_quotes_the_committed_tables(page, params):
+    """Every cell of the study block (ours, not the paper's italics) is the committed table.csv / differences.csv."""
+    text = (ROOT / page).read_text()
+    block = text[text.index("<!-- study-table -->"):text.index("<!-- /study-table -->")]
+    table = pd.read_csv(ROOT / "reports/study/table.csv", dtype={"alpha": str})
+    diffs = pd.read_csv(ROOT / "reports/study/differences.csv", dtype={"alpha": str})
+    cells = {(r.method, r.level): study.cell_text(r.success_rate, r.ci_low, r.ci_high)
+             for r in table[table.alpha == "auto"].itertuples(index=False)}
+    dcells = {(r.versus, r.level): f"{100 * r.difference:+.1f} [{100 * r.ci_low:+.1f}, {100 * r.ci_high:+.1f}]: "
+              f"{study.verdict(r.ci_low, r.ci_high)}" for r in diffs[diffs.alpha == "auto"].itertuples(index=False)}
+    by_label = {(lv.family.upper(), lv.label): lv.name for lv in study.study_levels(params)}
+    methods = {label: m for m, label in {"ist": "IST", "pst": "PST", "pss": "PSS", "sac": "SAC"}.items()}
+    checked, levels = 0, None
+    for line in block.splitlines():
+        row = [c.strip() for c in line.strip().strip("|").split("|")] if line.startswith("|") else None
+        if not row or set(line) <= set("|-"):
+            continue
+        if row[0] in ("HCH", "HCA", "HCU"):  # a family's header: its level labels
+            levels = [by_label[row[0], label] for label in row[1:]]
+        elif row[0] in methods:
+            assert len(row) - 1 == len(levels), line
+            for lv, cell in zip(levels, row[1:], strict=True):
+                assert cell == cells.get((methods[row[0]], lv), study.MISSING_CELL), (page, row[0], lv)
+                checked += 1
+        elif row[0].startswith("IST − "):
+            for lv, cell in zip(levels, row[1:], strict=True):
+                want = dcells.get((methods[row[0][len("IST − "):]], lv), study.MISSING_CELL)
+                assert cell.replace("−", "-") == want, (page, row[0], lv)
+                checked += 1
+    assert checked >= 4 * 3 + 3 * 3  # at least one family's methods and differences
