@@ -65,6 +65,16 @@ stages:
         cache: false
         persist: true
     frozen: true
+  auto-ist-hca:
+    wdir: ..
+    cmd: python stages/study_unit.py auto-ist-hca
+    deps: *id001
+    params: *id002
+    outs:
+    - study/runs/alpha-auto/ist/hca:
+        cache: false
+        persist: true
+    frozen: true
   tables:
     wdir: ..
     cmd: python stages/study_tables.py
@@ -77,6 +87,7 @@ stages:
     - study/runs/alpha-auto/pst/hch
     - study/runs/alpha-auto/pss/hch
     - study/runs/alpha-auto/sac/hch
+    - study/runs/alpha-auto/ist/hca
     - study/runs/alpha-auto/pss/hca/hca_u8
     - study/runs/alpha-auto/pss/hca/hca_u13.76
     - data/skills
