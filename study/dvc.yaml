@@ -90,6 +90,7 @@ stages:
     - study/runs/alpha-auto/ist/hca
     - study/runs/alpha-auto/pss/hca/hca_u8
     - study/runs/alpha-auto/pss/hca/hca_u13.76
+    - study/runs/alpha-auto/sac/hca/hca_u8
     - data/skills
     - data/collect
     params:
