@@ -88,6 +88,7 @@ stages:
     - study/runs/alpha-auto/pss/hch
     - study/runs/alpha-auto/sac/hch
     - study/runs/alpha-auto/ist/hca
+    - study/runs/alpha-auto/pst/hca/hca_u8
     - study/runs/alpha-auto/pss/hca/hca_u8
     - study/runs/alpha-auto/pss/hca/hca_u13.76
     - study/runs/alpha-auto/sac/hca/hca_u8
