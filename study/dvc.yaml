@@ -92,6 +92,7 @@ stages:
     - study/runs/alpha-auto/pss/hca/hca_u8
     - study/runs/alpha-auto/pss/hca/hca_u13.76
     - study/runs/alpha-auto/sac/hca/hca_u8
+    - study/runs/alpha-auto/sac/hca/hca_u13.76
     - data/skills
     - data/collect
     params:
