@@ -17,8 +17,8 @@ The grid
   the authors' fixed ``transfer.alpha`` = ``study.arm_alpha`` (0.5), same seeds and episodes.
 
 A *unit* is one method on one family: its 3 levels x 3 seeds (9 runs) train as the transfer stage
-would (one population, or one a level for the methods in ``study.by_level``), i.e. ``transfer.env=<family>``, ``transfer.methods=[<method>]``,
-``transfer.seeds=[0,1,2]``, ``transfer.episodes=150`` (and ``transfer.alpha=0.5`` in the arm, whose
+would (one population, or one a level for the methods in ``study.by_level``), i.e.
+``transfer.env=<family>``, ``transfer.methods=[<method>]``, ``transfer.seeds=[0,1,2]``, ``transfer.episodes=150`` (and ``transfer.alpha=0.5`` in the arm, whose
 unit of a method trains the arm's level of the family alone: ``envs.hch.levels`` = that level, 3 runs).
 That is 12 units in the main grid and 4 in the arm; :func:`estimate_minutes` bounds each one's time
 (the slowest, PSS with its 1,000-step episodes, 4 hours at 100 member-steps/s; a level at a time,
