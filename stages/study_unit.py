@@ -10,7 +10,8 @@ Output: study/runs/<alpha-a>/<method>/<family>/<level>/seed<s>/{episodes.tsv, ev
 summary.json} (each summary with the unit's record: commit, dtype, threads, CPU, device, wall time of
 its level) and, once every level is there, the unit's summary.json (one row a run).
 
-    python stages/study_unit.py auto-ist-hch [more units]   train units (refuses uncommitted training code)
+    python stages/study_unit.py auto-ist-hch [more units]   train units (refuses uncommitted training code, and
+                                                            skill inputs other than dvc.lock's)
     python stages/study_unit.py --list                      every unit: levels done, time bound
     python stages/study_unit.py --declare                   write study/dvc.yaml: a frozen stage per finished unit
 """
@@ -146,6 +147,14 @@ def main(names: list[str], list_units: bool = False, declare: bool = False, allo
     if dirty and not allow_uncommitted:
         raise ParamError(f"the training code differs from the commit a unit would record ({', '.join(dirty[:5])}"
                          f"{' ...' if len(dirty) > 5 else ''}): commit it first")
+    skill_units = [u.name for u in todo if u.method != "sac"]  # sac reads neither key states nor skills
+    changed = record.derived_inputs_changed() if skill_units and not allow_uncommitted else []
+    if changed:
+        raise ParamError(f"{', '.join(skill_units)}: the skills' inputs differ from what dvc.lock records "
+                         f"({'; '.join(changed[:3])}{' ...' if len(changed) > 3 else ''}), and every level of the "
+                         "study trained on the lock's; rebuild them with `dvc repro -s collect_states_actions`, "
+                         "`-s pca_fastica`, `-s distill_skills` on a CPU that reproduces dvc.lock (an Intel Xeon "
+                         "with AMX does), or train the sac units, which read neither")
     for unit in todo:
         train_unit(params, unit)
 
@@ -155,7 +164,8 @@ def cli(argv: list[str]) -> None:
     ap.add_argument("units", nargs="*", help="unit names, e.g. auto-ist-hch (--list shows them)")
     ap.add_argument("--list", action="store_true", help="every unit: levels done and time bound")
     ap.add_argument("--declare", action="store_true", help="write study/dvc.yaml from the finished units")
-    ap.add_argument("--allow-uncommitted", action="store_true", help="train on code that differs from HEAD (tests)")
+    ap.add_argument("--allow-uncommitted", action="store_true",
+                    help="train on code that differs from HEAD, or on skill inputs other than dvc.lock's (tests)")
     a = ap.parse_args(argv)
     pipeline.run_stage(main, a.units, a.list, a.declare, a.allow_uncommitted)
 
