@@ -52,7 +52,7 @@ def main(root: str | Path = "study/runs", out: str | Path = "reports/study", par
     arm = study.format_alpha(params["study"]["arm_alpha"])
     with pipeline.output_dir(out / "figures") as fig:
         for alpha in ("auto", arm):
-            shown = levels if alpha == "auto" else [lv for lv in levels if lv.name in params["study"]["arm_levels"]]
+            shown = levels if alpha == "auto" else study.arm_only(levels, params["study"]["arm_levels"])
             for fam in FAMILIES:
                 fam_levels = [lv for lv in shown if lv.family == fam]
                 if not fam_levels:  # a family with no arm level

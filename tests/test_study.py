@@ -141,6 +141,8 @@ def test_differences_table_and_verdicts(tmp_path, params):
     assert (diffs["ci_low"][0], diffs["ci_high"][0]) == study.bootstrap_ci(ist0, n_boot=2000)
     assert study.verdict(0.1, 0.3) == "IST leads" and study.verdict(-0.3, -0.1) == "IST trails"
     assert study.verdict(-0.1, 0.2) == "cannot tell"
+    assert study.verdict(-0.3, -0.1, above="0.5 higher", below="0.5 lower") == "0.5 lower"
+    assert study.difference_text(0.123, -0.04, 0.2) == "+12.3 [-4.0, +20.0]"
     md = study.differences_markdown(diffs, study.study_levels(params)).splitlines()
     assert [line.split(" | ")[0] for line in md[3:]] == ["| IST − PST", "| IST − PSS", "| IST − SAC"]
     assert md[5].split(" | ")[1].endswith("IST leads") and md[5].split(" | ")[1].startswith("+58.3 [")

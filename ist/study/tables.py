@@ -146,11 +146,9 @@ def temperature_differences(runs: Iterable[Run], arm_alpha: Any, *, n_boot: int 
 def temperature_markdown(temps: pd.DataFrame, levels: Sequence[Level], arm_alpha: Any) -> str:
     """Each method at the fixed alpha minus itself at auto, in percentage points with its interval and verdict."""
     arm = format_alpha(arm_alpha)
-    cells = {}
-    for r in temps.itertuples(index=False):
-        word = f"{arm} higher" if r.ci_low > 0 else f"{arm} lower" if r.ci_high < 0 else "cannot tell"
-        cells[(r.method, r.level)] = (f"{100 * r.difference:+.1f} [{100 * r.ci_low:+.1f}, {100 * r.ci_high:+.1f}]: "
-                                      f"{word}")
+    cells = {(r.method, r.level): f"{difference_text(r.difference, r.ci_low, r.ci_high)}: "
+             f"{verdict(r.ci_low, r.ci_high, above=f'{arm} higher', below=f'{arm} lower')}"
+             for r in temps.itertuples(index=False)}
     rows = [f"| {METHOD_LABELS.get(m, m)}: {arm} − auto | "
             + " | ".join(cells.get((m, lv.name), MISSING_CELL) for lv in levels) + " |" for m in METHODS]
     return "\n".join(_header(levels) + rows) + "\n"
@@ -179,21 +177,31 @@ def success_within(runs: Iterable[Run], steps: int) -> pd.DataFrame:
     return df.sort_values("_key").drop(columns="_key").reset_index(drop=True)
 
 
-def verdict(ci_low: float, ci_high: float, reference: str = "IST") -> str:
-    """What an interval of a difference says: ``IST leads`` (above 0), ``IST trails`` (below 0), ``cannot tell``."""
+def verdict(ci_low: float, ci_high: float, *, above: str = "IST leads", below: str = "IST trails") -> str:
+    """What an interval of a difference says: ``above`` where it lies above 0, ``below`` under it, else ``cannot tell``."""
     if ci_low > 0:
-        return f"{reference} leads"
+        return above
     if ci_high < 0:
-        return f"{reference} trails"
+        return below
     return "cannot tell"
+
+
+def difference_text(difference: float, ci_low: float, ci_high: float) -> str:
+    """A difference of rates in percentage points with its interval: ``+12.3 [+4.0, +20.1]``."""
+    return f"{100 * difference:+.1f} [{100 * ci_low:+.1f}, {100 * ci_high:+.1f}]"
+
+
+def arm_only(levels: Sequence[Level], arm_levels: Sequence[str]) -> list[Level]:
+    """The levels of the temperature arm (``study.arm_levels``, by name), in ``levels``' order."""
+    return [lv for lv in levels if lv.name in arm_levels]
 
 
 def differences_markdown(diffs: pd.DataFrame, levels: Sequence[Level], *, alpha: str = "auto") -> str:
     """IST minus each other method in percentage points, ``+12.3 [4.0, 20.1]`` and the verdict, one row a method."""
     alpha = format_alpha(alpha)
     sub = diffs[diffs["alpha"] == alpha] if len(diffs) else diffs
-    cells = {(r.versus, r.level): f"{100 * r.difference:+.1f} [{100 * r.ci_low:+.1f}, {100 * r.ci_high:+.1f}] "
-             f"{verdict(r.ci_low, r.ci_high)}" for r in sub.itertuples(index=False)}
+    cells = {(r.versus, r.level): f"{difference_text(r.difference, r.ci_low, r.ci_high)} {verdict(r.ci_low, r.ci_high)}"
+             for r in sub.itertuples(index=False)}
     rows = [f"| IST − {METHOD_LABELS.get(m, m)} | " + " | ".join(cells.get((m, lv.name), MISSING_CELL)
                                                                 for lv in levels) + " |"
             for m in METHODS if m != "ist"]
@@ -302,7 +310,7 @@ def study_markdown(table: pd.DataFrame, levels: Sequence[Level], expected: Seque
         beside_paper_markdown(table, levels, alpha="auto"),
         f"## Temperature fixed at {arm} (transfer.alpha: {arm}, the authors' value)",
         "",
-        table_markdown(table, [lv for lv in levels if lv.name in arm_levels], alpha=arm),
+        table_markdown(table, arm_only(levels, arm_levels), alpha=arm),
     ]
     if temps is not None:
         parts += [
@@ -310,7 +318,7 @@ def study_markdown(table: pd.DataFrame, levels: Sequence[Level], expected: Seque
             f"from the same bootstrap: `{arm} higher` where the interval lies above 0, `{arm} lower` where it lies "
             "below, `cannot tell` where it holds 0.",
             "",
-            temperature_markdown(temps, [lv for lv in levels if lv.name in arm_levels], arm),
+            temperature_markdown(temps, arm_only(levels, arm_levels), arm),
         ]
     if diffs is not None:
         parts += [
