@@ -423,6 +423,30 @@ def test_stage_end_to_end(tmp_path):
     assert not list((out).glob(".*"))  # no temporary files left
 
 
+def test_the_stage_keeps_fig8_where_the_skills_differ_from_the_lock(tmp_path, capsys):
+    """IST policies trained on dvc.lock's skills: frames drawn with other skills would misshow them, so they stay."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("_study_tables", ROOT / "stages" / "study_tables.py")
+    stage = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(stage)
+    fake_root(tmp_path / "runs")
+    figs = tmp_path / "out" / "figures"
+    figs.mkdir(parents=True)
+    (figs / "ist_hch_d3.2_h0.35.gif").write_bytes(b"drawn with the lock's skills")
+    (figs / "return_auto_hch.png").write_bytes(b"old curve")
+    args = dict(root=tmp_path / "runs", out=tmp_path / "out", params_path=ROOT / "params.yaml", n_boot=200)
+    stage.main(**args, inputs_changed=["distill_skills: data/skills (modified)"])
+    assert (figs / "ist_hch_d3.2_h0.35.gif").read_bytes() == b"drawn with the lock's skills"
+    assert (figs / "return_auto_hch.png").read_bytes() != b"old curve"  # the curves are redrawn
+    out = capsys.readouterr().out
+    assert "frames: not redrawn (the skills' inputs differ from dvc.lock's: distill_skills: data/skills " in out
+    assert "1 files drawn before kept" in out
+    stage.main(**args, frames=False)  # --no-frames keeps them too
+    assert (figs / "ist_hch_d3.2_h0.35.gif").read_bytes() == b"drawn with the lock's skills"
+    assert "not redrawn (--no-frames)" in capsys.readouterr().out
+
+
 def test_skills_alone_holds_each_skill_for_the_whole_episode(tmp_path, params):
     """A skill held alone: the env steps with exactly that skill's action (its mean here) at every step."""
     import copy
