@@ -75,6 +75,16 @@ stages:
         cache: false
         persist: true
     frozen: true
+  auto-sac-hca:
+    wdir: ..
+    cmd: python stages/study_unit.py auto-sac-hca
+    deps: *id001
+    params: *id002
+    outs:
+    - study/runs/alpha-auto/sac/hca:
+        cache: false
+        persist: true
+    frozen: true
   tables:
     wdir: ..
     cmd: python stages/study_tables.py
@@ -88,11 +98,11 @@ stages:
     - study/runs/alpha-auto/pss/hch
     - study/runs/alpha-auto/sac/hch
     - study/runs/alpha-auto/ist/hca
+    - study/runs/alpha-auto/sac/hca
     - study/runs/alpha-auto/pst/hca/hca_u8
     - study/runs/alpha-auto/pss/hca/hca_u8
     - study/runs/alpha-auto/pss/hca/hca_u13.76
-    - study/runs/alpha-auto/sac/hca/hca_u8
-    - study/runs/alpha-auto/sac/hca/hca_u13.76
+    - study/runs/alpha-auto/sac/hcu/hcu_h0.25
     - data/skills
     - data/collect
     params:
