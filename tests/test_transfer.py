@@ -100,10 +100,13 @@ def test_a_populations_batched_skill_actions_equal_each_envs_own():
     for step in range(25):
         acts = rng.uniform(-1, 1, (len(levels), 4))
         live = [i for i in range(len(levels)) if not (step > 10 and i == 2)]  # member 2 stops stepping
+        for i in live:  # the same state for both: else the simulator grows one forward's rounding step by step
+            alone[i].source_obs = together[i].source_obs.copy()
         batch_skill_actions(together, live)
         for i in live:
             _, _, _, _, info_t = together[i].step(acts[i])
             _, _, _, _, info_a = alone[i].step(acts[i])
+            # equal up to a batched product's rounding; another member's skills or noise would be off by tenths
             np.testing.assert_allclose(info_t["env_action"], info_a["env_action"], rtol=1e-5, atol=1e-6)
     for a, b in zip(together, alone, strict=True):
         assert a.max_abs_zscore == pytest.approx(b.max_abs_zscore, rel=1e-5)
