@@ -85,6 +85,16 @@ stages:
         cache: false
         persist: true
     frozen: true
+  auto-sac-hcu:
+    wdir: ..
+    cmd: python stages/study_unit.py auto-sac-hcu
+    deps: *id001
+    params: *id002
+    outs:
+    - study/runs/alpha-auto/sac/hcu:
+        cache: false
+        persist: true
+    frozen: true
   0.5-sac-hch:
     wdir: ..
     cmd: python stages/study_unit.py 0.5-sac-hch
@@ -109,12 +119,11 @@ stages:
     - study/runs/alpha-auto/sac/hch
     - study/runs/alpha-auto/ist/hca
     - study/runs/alpha-auto/sac/hca
+    - study/runs/alpha-auto/sac/hcu
     - study/runs/alpha-0.5/sac/hch
     - study/runs/alpha-auto/pst/hca/hca_u8
     - study/runs/alpha-auto/pss/hca/hca_u8
     - study/runs/alpha-auto/pss/hca/hca_u13.76
-    - study/runs/alpha-auto/sac/hcu/hcu_h0.25
-    - study/runs/alpha-auto/sac/hcu/hcu_h0.3
     - data/skills
     - data/collect
     params:
