@@ -72,7 +72,8 @@ def main(root: str | Path = "study/runs", out: str | Path = "reports/study", par
         if frames and not inputs_changed:
             notes = study.render_ist_frames(runs, params, fig, skills_dir=skills_dir, collect_npz=collect_npz)
         else:  # the frames drawn before stay: the figures directory is swapped in whole
-            kept = [shutil.copy2(f, fig) for f in sorted((out / "figures").glob("ist_*")) if f.suffix in (".png", ".gif")]
+            kept = [shutil.copy2(f, fig) for f in sorted((out / "figures").glob("ist_*"))
+                    if f.suffix in (".png", ".gif")]
             why = "--no-frames" if not frames else f"the skills' inputs differ from dvc.lock's: {inputs_changed[0]}"
             notes = [f"frames: not redrawn ({why}); {len(kept)} files drawn before kept"]
     present = len({(r.alpha, r.method, r.level, r.seed) for r in runs})

@@ -495,7 +495,7 @@ def test_the_pages_study_block_quotes_the_committed_tables(page, params):
     diffs = pd.read_csv(ROOT / "reports/study/differences.csv", dtype={"alpha": str})
     cells = {(r.method, r.level): study.cell_text(r.success_rate, r.ci_low, r.ci_high)
              for r in table[table.alpha == "auto"].itertuples(index=False)}
-    dcells = {(r.versus, r.level): f"{100 * r.difference:+.1f} [{100 * r.ci_low:+.1f}, {100 * r.ci_high:+.1f}]: "
+    dcells = {(r.versus, r.level): f"{study.difference_text(r.difference, r.ci_low, r.ci_high)}: "
               f"{study.verdict(r.ci_low, r.ci_high)}" for r in diffs[diffs.alpha == "auto"].itertuples(index=False)}
     by_label = {(lv.family.upper(), lv.label): lv.name for lv in study.study_levels(params)}
     methods = {label: m for m, label in {"ist": "IST", "pst": "PST", "pss": "PSS", "sac": "SAC"}.items()}

@@ -73,6 +73,7 @@ from ist.study.plan import (MEASURED_MEMBER_STEPS_PER_S, Level, Unit, alpha_dir,
                             estimate_minutes, format_alpha, study_levels, units)
 from ist.study.tables import (BOOTSTRAP_SENTENCE, DIFFERENCE_COLUMNS, MISSING_CELL, PAPER_EPISODES,  # noqa: F401
                               PAPER_TABLE1, TABLE_COLUMNS, arm_only, beside_paper_markdown, cell_text, coverage,
-                              difference_text, differences, differences_markdown, flat_metrics, paper_cell, study_markdown, study_table, success_within,
+                              difference_text, differences, differences_markdown, flat_metrics, paper_cell,
+                              study_markdown, study_table, success_within,
                               table_markdown, TEMPERATURE_COLUMNS, temperature_differences, temperature_markdown,
                               verdict)

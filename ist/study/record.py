@@ -3,9 +3,9 @@
 Units run on whatever machine the project has at the time (CPUs with and without AMX, a GPU);
 fp32 results of one commit differ between them only by float rounding, and the record says which
 made each run. The derived inputs are another matter: ``dvc repro`` of collect_states_actions,
-pca_fastica and distill_skills on a CPU without AMX writes other key states and other distilled
-skills than the lock's (measured: distillation test NMSE 0.068 against the lock's 0.057), since the
-rounding of a forward pass changes a rollout's path. So a skill method's unit trains only on the
+pca_fastica and distill_skills on an AVX2-only AMD EPYC wrote other key states and other distilled
+skills than the lock's (distillation test NMSE 0.068 against 0.057; both Xeons, with AMX and without,
+reproduced the lock), since the rounding of a forward pass changes a rollout's path. So a skill method's unit trains only on the
 inputs dvc.lock records (:func:`derived_inputs_changed`), the ones every earlier level used.
 """
 

@@ -178,7 +178,7 @@ def success_within(runs: Iterable[Run], steps: int) -> pd.DataFrame:
 
 
 def verdict(ci_low: float, ci_high: float, *, above: str = "IST leads", below: str = "IST trails") -> str:
-    """What an interval of a difference says: ``above`` where it lies above 0, ``below`` under it, else ``cannot tell``."""
+    """What a difference's interval says: ``above`` where it lies above 0, ``below`` below it, else ``cannot tell``."""
     if ci_low > 0:
         return above
     if ci_high < 0:
