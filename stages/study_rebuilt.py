@@ -1,0 +1,141 @@
+"""The study's sensitivity to its skills' rebuild: skill-method levels on skills rebuilt by another CPU.
+
+Not part of Table 1. `dvc repro` of collect_states_actions, pca_fastica and distill_skills on an
+AVX2-only CPU writes other key states and other distilled skills than dvc.lock's (docs/reproducibility.md),
+so a user who rebuilds them there trains on other skills than the study did. This trains a study
+level's seeds on the work tree's rebuilt inputs, exactly as a unit would (ist.study.plan, the unit's
+params, one population of the level's seeds), below study/rebuilt-skills/runs (the study's layout),
+and compares each cell with the study's: the difference and its interval from the study's bootstrap.
+
+    python stages/study_rebuilt.py train ist hch_d2.2_h0.3   # one level's seeds (resumes from its checkpoint)
+    python stages/study_rebuilt.py compare                   # study/rebuilt-skills/comparison.{csv,md}
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import hashlib
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import torch
+import yaml
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import study_unit  # noqa: E402  (the unit's training loop, unchanged)
+
+from ist import pipeline  # noqa: E402
+from ist.io import read_json, write_json, write_text  # noqa: E402
+from ist.params import ParamError, load  # noqa: E402
+from ist.study import plan, record  # noqa: E402
+from ist.study.bootstrap import bootstrap_ci, bootstrap_difference_ci  # noqa: E402
+from ist.study.load import load_runs  # noqa: E402
+from ist.study.tables import cell_text, difference_text, verdict  # noqa: E402
+
+OUT = Path("study/rebuilt-skills")
+INPUTS = ("data/collect/data.npz", "data/skills/skills.pt")
+COLUMNS = ("method", "level", "alpha", "seeds", "rebuilt", "rebuilt_low", "rebuilt_high", "study", "study_low",
+           "study_high", "difference", "ci_low", "ci_high")
+
+
+def md5(path: str | Path) -> str:
+    h = hashlib.md5()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def inputs_record(changed: list[str]) -> dict:
+    """What the rebuilt inputs are: their md5s beside the lock's directory hashes, and the CPU that made them."""
+    lock = yaml.safe_load(Path("dvc.lock").read_text())["stages"]
+    locked = {o["path"]: o["md5"] for s in record.DERIVED_INPUT_STAGES for o in lock[s]["outs"]}
+    return {"cpu": record.cpu_model(), "torch_cpu_capability": torch.backends.cpu.get_cpu_capability(),
+            "md5": {p: md5(p) for p in INPUTS}, "lock_md5": {p: locked[p] for p in ("data/collect", "data/skills")},
+            "dvc_status": changed}
+
+
+def train(method: str, level: str, out: Path = OUT) -> Path:
+    """Train ``level``'s seeds of ``method`` (a skill method) on the work tree's rebuilt inputs, below ``out``/runs."""
+    params = load()
+    unit = plan.find_unit(params, f"auto-{method}-{level.split('_')[0]}")
+    lv = [x for x in unit.levels if x.name == level]
+    if unit.method == "sac" or not lv:
+        raise ParamError(f"study_rebuilt: a skill method (ist, pst, pss) and one of its unit's levels "
+                         f"({', '.join(x.name for x in unit.levels)}), got {method} {level}")
+    dirty = record.uncommitted()
+    if dirty:
+        raise ParamError(f"the training code differs from HEAD ({', '.join(dirty[:5])}): commit it first")
+    changed = record.derived_inputs_changed()
+    if not changed:
+        raise ParamError("the skills' inputs are dvc.lock's: train the study's unit instead (stages/study_unit.py)")
+    rec = inputs_record(changed)
+    if (out / "inputs.json").exists() and read_json(out / "inputs.json")["md5"] != rec["md5"]:
+        raise ParamError(f"{out}/inputs.json names other rebuilt inputs than the work tree's: one rebuild a directory")
+    write_json(out / "inputs.json", rec)
+    return study_unit.train_unit(params, dataclasses.replace(unit, levels=tuple(lv), shards=1), root=out / "runs")
+
+
+def comparison(rebuilt_root: Path, study_root: Path) -> pd.DataFrame:
+    """Each rebuilt cell beside the study's at the same (alpha, method, level): rates, intervals, their difference."""
+    study = load_runs(study_root)
+    rows = []
+    for key in sorted({(r.alpha, r.method, r.level) for r in load_runs(rebuilt_root)}):
+        a = sorted([r for r in load_runs(rebuilt_root) if (r.alpha, r.method, r.level) == key], key=lambda r: r.seed)
+        b = sorted([r for r in study if (r.alpha, r.method, r.level) == key], key=lambda r: r.seed)
+        if not b:
+            continue
+        fa, fb = [r.success for r in a], [r.success for r in b]
+        rate_a, rate_b = float(np.mean([r.success_rate for r in a])), float(np.mean([r.success_rate for r in b]))
+        rows.append({"method": key[1], "level": key[2], "alpha": key[0], "seeds": len(a),
+                     "rebuilt": rate_a, **dict(zip(("rebuilt_low", "rebuilt_high"), bootstrap_ci(fa), strict=True)),
+                     "study": rate_b, **dict(zip(("study_low", "study_high"), bootstrap_ci(fb), strict=True)),
+                     "difference": rate_a - rate_b,
+                     **dict(zip(("ci_low", "ci_high"), bootstrap_difference_ci(fa, fb), strict=True))})
+    return pd.DataFrame(rows, columns=list(COLUMNS))
+
+
+def comparison_markdown(df: pd.DataFrame, inputs: dict) -> str:
+    lines = ["# Skills rebuilt on another CPU, beside the study's\n",
+             f"Success rate (%) within the training episodes, 95 % interval from the study's two-level bootstrap; "
+             f"rebuilt on {inputs['cpu']} (torch CPU capability {inputs['torch_cpu_capability']}), inputs other "
+             f"than dvc.lock's: {'; '.join(inputs['dvc_status'])}. Not part of Table 1.\n",
+             "| Method | Level | Rebuilt skills | The study's | Rebuilt − study |", "|---|---|---|---|---|"]
+    for r in df.itertuples():
+        diff = difference_text(r.difference, r.ci_low, r.ci_high).replace("-", "−")
+        lines.append(f"| {r.method.upper()} | {r.level} | {cell_text(r.rebuilt, r.rebuilt_low, r.rebuilt_high)} | "
+                     f"{cell_text(r.study, r.study_low, r.study_high)} | "
+                     f"{diff}: {verdict(r.ci_low, r.ci_high, above='rebuilt higher', below='rebuilt lower')} |")
+    return "\n".join(lines) + "\n"
+
+
+def compare(out: Path = OUT, study_root: Path = study_unit.ROOT) -> pd.DataFrame:
+    """Write ``out``/comparison.csv and comparison.md from the rebuilt runs below ``out``/runs."""
+    if not (out / "inputs.json").exists():
+        raise ParamError(f"{out}/inputs.json is missing: train a level first (python stages/study_rebuilt.py train ...)")
+    df = comparison(out / "runs", study_root)
+    df.to_csv(out / "comparison.csv", index=False)
+    write_text(out / "comparison.md", comparison_markdown(df, read_json(out / "inputs.json")))
+    print(df.to_string(index=False))
+    return df
+
+
+def cli(argv: list[str]) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    t = sub.add_parser("train", help="one level's seeds of a skill method on the rebuilt inputs")
+    t.add_argument("method", choices=["ist", "pst", "pss"])
+    t.add_argument("level", help="a study level, e.g. hch_d2.2_h0.3")
+    sub.add_parser("compare", help="write study/rebuilt-skills/comparison.{csv,md}")
+    a = ap.parse_args(argv)
+    if a.cmd == "train":
+        pipeline.run_stage(train, a.method, a.level)
+    else:
+        pipeline.run_stage(compare)
+
+
+if __name__ == "__main__":
+    cli(sys.argv[1:])
