@@ -1,0 +1,101 @@
+"""stages/study_rebuilt.py: study levels on skills rebuilt by another CPU, beside the study's cells."""
+
+import hashlib
+import importlib.util
+import os
+import subprocess
+from pathlib import Path
+
+import pytest
+import yaml
+from test_study import FLAGS, HCH, write_run
+
+from ist.params import ParamError
+from ist.study.bootstrap import bootstrap_difference_ci
+from tiny_project import link_project
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _load(name: str):
+    spec = importlib.util.spec_from_file_location(name, ROOT / "stages" / "study_rebuilt.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_the_comparison_is_each_rebuilt_cell_minus_the_studys_with_the_studys_bootstrap(tmp_path):
+    stage = _load("_study_rebuilt1")
+    study, rebuilt = tmp_path / "study", tmp_path / "rebuilt"
+    for seed, flags in FLAGS.items():  # the study's IST: rates 0.5, 1.0, 0.25 a seed
+        write_run(study, "auto", "ist", "hch", HCH[0], seed, flags)
+        write_run(study, "auto", "pst", "hch", HCH[0], seed, [0, 0, 0, 0])
+    rebuilt_flags = {0: [1, 1, 1, 1], 1: [1, 1, 0, 0], 2: [0, 0, 0, 0]}  # rates 1.0, 0.5, 0.0
+    for seed, flags in rebuilt_flags.items():
+        write_run(rebuilt, "auto", "ist", "hch", HCH[0], seed, flags)
+        write_run(rebuilt, "auto", "pst", "hch", HCH[0], seed, [0, 0, 0, 0])
+    write_run(rebuilt, "auto", "ist", "hch", HCH[1], 0, [1, 1, 1, 1])  # no study cell beside it: left out
+    df = stage.comparison(rebuilt, study)
+    assert list(df.columns) == list(stage.COLUMNS)
+    assert [(r.method, r.level) for r in df.itertuples()] == [("ist", "hch_d2.2_h0.3"), ("pst", "hch_d2.2_h0.3")]
+    ist = df.iloc[0]
+    assert ist.rebuilt == pytest.approx(0.5) and ist.study == pytest.approx(1.75 / 3)
+    assert ist.difference == pytest.approx(0.5 - 1.75 / 3)
+    lo, hi = bootstrap_difference_ci(list(rebuilt_flags.values()), list(FLAGS.values()))
+    assert (ist.ci_low, ist.ci_high) == pytest.approx((lo, hi)) and lo < ist.difference < hi
+    assert df.iloc[1][["rebuilt", "study", "difference", "ci_low", "ci_high"]].tolist() == [0, 0, 0, 0, 0]
+    md = stage.comparison_markdown(df, {"cpu": "AMD EPYC", "torch_cpu_capability": "AVX2",
+                                        "dvc_status": ["distill_skills: data/skills (modified)"]})
+    assert "| IST | hch_d2.2_h0.3 | 50.0 [" in md and f"| {100 * (0.5 - 1.75 / 3):+.1f} [".replace("-", "−") in md
+    assert md.count("cannot tell") == 2 and "AMD EPYC (torch CPU capability AVX2)" in md
+
+
+def test_train_refuses_the_locks_inputs_and_trains_one_level_below_its_own_root_on_rebuilt_ones(tmp_path, monkeypatch):
+    tmp = link_project(tmp_path / "proj")
+    (tmp / "params.yaml").write_bytes((ROOT / "params.yaml").read_bytes())
+    monkeypatch.chdir(tmp)
+    env = {**os.environ, "DVC_NO_ANALYTICS": "1"}
+
+    def run(*cmd):
+        out = subprocess.run(list(cmd), cwd=tmp, env=env, capture_output=True, text=True, timeout=120)
+        assert out.returncode == 0, out.stdout + out.stderr
+
+    (tmp / "dvc.yaml").write_text(yaml.safe_dump({"stages": {
+        "collect_states_actions": {"cmd": "true", "outs": ["data/collect"]},
+        "pca_fastica": {"cmd": "true", "deps": ["data/collect"], "outs": ["data/ica"]},
+        "distill_skills": {"cmd": "true", "deps": ["data/collect", "data/ica"], "outs": ["data/skills"]}}}))
+    for d, name in (("ica", "ica.npz"), ("skills", "skills.pt")):
+        (tmp / "data" / d).mkdir()
+        (tmp / "data" / d / name).write_bytes(d.encode())
+    for cmd in (["git", "init", "-q"], ["dvc", "init", "-q"], ["dvc", "commit", "-f", "-q"], ["git", "add", "-A"],
+                ["git", "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-q", "-m", "tiny"]):
+        run(*cmd)
+    stage = _load("_study_rebuilt2")
+    trained = []
+    monkeypatch.setattr(stage.study_unit, "train_unit", lambda params, unit, root: trained.append((unit, root)))
+    out = tmp / "rebuilt"
+    with pytest.raises(ParamError, match=r"the skills' inputs are dvc\.lock's: train the study's unit instead"):
+        stage.train("ist", "hch_d2.2_h0.3", out)
+    skills = tmp / "data" / "skills" / "skills.pt"
+    skills.write_bytes(b"distilled on another CPU")
+    with pytest.raises(ParamError, match=r"one of its unit's levels \(hch_d2\.2_h0\.3, hch_d3\.2_h0\.3, "
+                                         r"hch_d3\.2_h0\.35\), got ist hch_d9"):
+        stage.train("ist", "hch_d9", out)
+    with pytest.raises(ParamError, match=r"a skill method"):
+        stage.train("sac", "hch_d2.2_h0.3", out)
+    assert trained == [] and not out.exists()  # refused before anything was written
+    stage.train("pss", "hch_d3.2_h0.3", out)
+    (unit, root), = trained
+    assert (unit.name, [lv.name for lv in unit.levels], unit.shards, unit.seeds) == \
+        ("auto-pss-hch", ["hch_d3.2_h0.3"], 1, (0, 1, 2))
+    assert root == out / "runs"
+    rec = yaml.safe_load((out / "inputs.json").read_text())
+    assert rec["md5"]["data/skills/skills.pt"] == hashlib.md5(b"distilled on another CPU").hexdigest()
+    assert rec["md5"]["data/collect/data.npz"] == hashlib.md5((tmp / "data/collect/data.npz").read_bytes()).hexdigest()
+    assert rec["lock_md5"]["data/skills"].endswith(".dir") and rec["dvc_status"] == [
+        "distill_skills: data/skills (modified)"]
+    skills.write_bytes(b"distilled on a third CPU")
+    with pytest.raises(ParamError, match=r"inputs\.json names other rebuilt inputs than the work tree's"):
+        stage.train("pss", "hch_d3.2_h0.35", out)
+    assert len(trained) == 1
+    assert yaml.safe_load((out / "inputs.json").read_text()) == rec  # the first rebuild's record kept
