@@ -8,7 +8,7 @@ params, one population of the level's seeds), below study/rebuilt-skills/runs (t
 and compares each cell with the study's: the difference and its interval from the study's bootstrap.
 
     python stages/study_rebuilt.py train ist hch_d2.2_h0.3   # one level's seeds (resumes from its checkpoint)
-    python stages/study_rebuilt.py compare                   # study/rebuilt-skills/comparison.{csv,md}
+    python stages/study_rebuilt.py compare                   # study/rebuilt-skills/comparison.{csv,md}, differences.csv
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ from ist.params import ParamError, load  # noqa: E402
 from ist.study import plan, record  # noqa: E402
 from ist.study.bootstrap import bootstrap_ci, bootstrap_difference_ci  # noqa: E402
 from ist.study.load import load_runs  # noqa: E402
-from ist.study.tables import cell_text, difference_text, verdict  # noqa: E402
+from ist.study.tables import cell_text, difference_text, differences, verdict  # noqa: E402
 
 OUT = Path("study/rebuilt-skills")
 INPUTS = ("data/collect/data.npz", "data/skills/skills.pt")
@@ -98,7 +98,14 @@ def comparison(rebuilt_root: Path, study_root: Path) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=list(COLUMNS))
 
 
-def comparison_markdown(df: pd.DataFrame, inputs: dict) -> str:
+def ranking(rebuilt_root: Path, study_root: Path) -> pd.DataFrame:
+    """IST minus each other method within the rebuilt runs (ist.study.tables.differences), beside the study's."""
+    mine, theirs = differences(load_runs(rebuilt_root)), differences(load_runs(study_root))
+    keys = ["family", "level", "alpha", "versus"]
+    return mine.merge(theirs, on=keys, how="left", suffixes=("", "_study")).drop(columns="family")
+
+
+def comparison_markdown(df: pd.DataFrame, inputs: dict, ranks: pd.DataFrame | None = None) -> str:
     lines = ["# Skills rebuilt on another CPU, beside the study's\n",
              f"Success rate (%) within the training episodes, 95 % interval from the study's two-level bootstrap; "
              f"rebuilt on {inputs['cpu']} (torch CPU capability {inputs['torch_cpu_capability']}), inputs other "
@@ -109,6 +116,14 @@ def comparison_markdown(df: pd.DataFrame, inputs: dict) -> str:
         lines.append(f"| {r.method.upper()} | {r.level} | {cell_text(r.rebuilt, r.rebuilt_low, r.rebuilt_high)} | "
                      f"{cell_text(r.study, r.study_low, r.study_high)} | "
                      f"{diff}: {verdict(r.ci_low, r.ci_high, above='rebuilt higher', below='rebuilt lower')} |")
+    if ranks is not None and len(ranks):
+        lines += ["", "IST against each method, within each set of runs (the study's differences.csv and its verdicts):",
+                  "", "| Level | IST − | Rebuilt skills | The study's |", "|---|---|---|---|"]
+        for r in ranks.itertuples():
+            cells = [f"{difference_text(d, lo, hi)}: {verdict(lo, hi)}".replace("-", "−") if d == d else "not run"
+                     for d, lo, hi in ((r.difference, r.ci_low, r.ci_high),
+                                       (r.difference_study, r.ci_low_study, r.ci_high_study))]
+            lines.append(f"| {r.level} | {r.versus.upper()} | {cells[0]} | {cells[1]} |")
     return "\n".join(lines) + "\n"
 
 
@@ -116,9 +131,10 @@ def compare(out: Path = OUT, study_root: Path = study_unit.ROOT) -> pd.DataFrame
     """Write ``out``/comparison.csv and comparison.md from the rebuilt runs below ``out``/runs."""
     if not (out / "inputs.json").exists():
         raise ParamError(f"{out}/inputs.json is missing: train a level first (python stages/study_rebuilt.py train ...)")
-    df = comparison(out / "runs", study_root)
+    df, ranks = comparison(out / "runs", study_root), ranking(out / "runs", study_root)
     df.to_csv(out / "comparison.csv", index=False)
-    write_text(out / "comparison.md", comparison_markdown(df, read_json(out / "inputs.json")))
+    ranks.to_csv(out / "differences.csv", index=False)
+    write_text(out / "comparison.md", comparison_markdown(df, read_json(out / "inputs.json"), ranks))
     print(df.to_string(index=False))
     return df
 

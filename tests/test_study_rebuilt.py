@@ -12,6 +12,7 @@ from test_study import FLAGS, HCH, write_run
 
 from ist.params import ParamError
 from ist.study.bootstrap import bootstrap_difference_ci
+from ist.study.tables import verdict
 from tiny_project import link_project
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -44,10 +45,17 @@ def test_the_comparison_is_each_rebuilt_cell_minus_the_studys_with_the_studys_bo
     lo, hi = bootstrap_difference_ci(list(rebuilt_flags.values()), list(FLAGS.values()))
     assert (ist.ci_low, ist.ci_high) == pytest.approx((lo, hi)) and lo < ist.difference < hi
     assert df.iloc[1][["rebuilt", "study", "difference", "ci_low", "ci_high"]].tolist() == [0, 0, 0, 0, 0]
+    ranks = stage.ranking(rebuilt, study)  # IST - PST within each set: 0.5 - 0 rebuilt, 1.75 / 3 - 0 in the study
+    assert ranks[["level", "versus"]].values.tolist() == [["hch_d2.2_h0.3", "pst"]]
+    assert (ranks.difference[0], ranks.difference_study[0]) == pytest.approx((0.5, 1.75 / 3))
+    assert ranks.ci_low[0] < 0.5 < ranks.ci_high[0] and ranks.ci_low_study[0] < 1.75 / 3 < ranks.ci_high_study[0]
     md = stage.comparison_markdown(df, {"cpu": "AMD EPYC", "torch_cpu_capability": "AVX2",
-                                        "dvc_status": ["distill_skills: data/skills (modified)"]})
+                                        "dvc_status": ["distill_skills: data/skills (modified)"]}, ranks)
     assert "| IST | hch_d2.2_h0.3 | 50.0 [" in md and f"| {100 * (0.5 - 1.75 / 3):+.1f} [".replace("-", "−") in md
-    assert md.count("cannot tell") == 2 and "AMD EPYC (torch CPU capability AVX2)" in md
+    assert "AMD EPYC (torch CPU capability AVX2)" in md and "| hch_d2.2_h0.3 | PST | +50.0 [" in md
+    verdicts = [verdict(ranks.ci_low[0], ranks.ci_high[0]), verdict(ranks.ci_low_study[0], ranks.ci_high_study[0])]
+    assert md.count("cannot tell") == 2 + verdicts.count("cannot tell") and md.count("IST leads") == verdicts.count(
+        "IST leads") > 0  # the study: IST (0.5, 1.0, 0.25) above PST (0, 0, 0)
 
 
 def test_train_refuses_the_locks_inputs_and_trains_one_level_below_its_own_root_on_rebuilt_ones(tmp_path, monkeypatch):
