@@ -29,7 +29,7 @@ import study_unit  # noqa: E402  (the unit's training loop, unchanged)
 
 from ist import pipeline  # noqa: E402
 from ist.io import read_json, write_json, write_text  # noqa: E402
-from ist.params import ParamError, load  # noqa: E402
+from ist.params import FAMILIES, METHODS, ParamError, load  # noqa: E402
 from ist.study import plan, record  # noqa: E402
 from ist.study.bootstrap import bootstrap_ci, bootstrap_difference_ci  # noqa: E402
 from ist.study.load import load_runs  # noqa: E402
@@ -83,7 +83,9 @@ def comparison(rebuilt_root: Path, study_root: Path) -> pd.DataFrame:
     """Each rebuilt cell beside the study's at the same (alpha, method, level): rates, intervals, their difference."""
     study = load_runs(study_root)
     rows = []
-    for key in sorted({(r.alpha, r.method, r.level) for r in load_runs(rebuilt_root)}):
+    cells = {(r.alpha, r.method, r.level): (FAMILIES.index(r.family), tuple(r.geometry.values()))
+             for r in load_runs(rebuilt_root)}  # in the table's order: temperature, method, family, geometry
+    for key in sorted(cells, key=lambda k: (k[0] != "auto", k[0], METHODS.index(k[1]), cells[k])):
         a = sorted([r for r in load_runs(rebuilt_root) if (r.alpha, r.method, r.level) == key], key=lambda r: r.seed)
         b = sorted([r for r in study if (r.alpha, r.method, r.level) == key], key=lambda r: r.seed)
         if not b:

@@ -31,6 +31,8 @@ def test_the_comparison_is_each_rebuilt_cell_minus_the_studys_with_the_studys_bo
     for seed, flags in FLAGS.items():  # the study's IST: rates 0.5, 1.0, 0.25 a seed
         write_run(study, "auto", "ist", "hch", HCH[0], seed, flags)
         write_run(study, "auto", "pst", "hch", HCH[0], seed, [0, 0, 0, 0])
+        write_run(study, "auto", "pss", "hch", HCH[0], seed, [1, 0, 0, 0])
+    write_run(rebuilt, "auto", "pss", "hch", HCH[0], 0, [1, 1, 0, 0])  # written first, listed last (the table's order)
     rebuilt_flags = {0: [1, 1, 1, 1], 1: [1, 1, 0, 0], 2: [0, 0, 0, 0]}  # rates 1.0, 0.5, 0.0
     for seed, flags in rebuilt_flags.items():
         write_run(rebuilt, "auto", "ist", "hch", HCH[0], seed, flags)
@@ -38,7 +40,8 @@ def test_the_comparison_is_each_rebuilt_cell_minus_the_studys_with_the_studys_bo
     write_run(rebuilt, "auto", "ist", "hch", HCH[1], 0, [1, 1, 1, 1])  # no study cell beside it: left out
     df = stage.comparison(rebuilt, study)
     assert list(df.columns) == list(stage.COLUMNS)
-    assert [(r.method, r.level) for r in df.itertuples()] == [("ist", "hch_d2.2_h0.3"), ("pst", "hch_d2.2_h0.3")]
+    assert [(r.method, r.level) for r in df.itertuples()] == [("ist", "hch_d2.2_h0.3"), ("pst", "hch_d2.2_h0.3"),
+                                                              ("pss", "hch_d2.2_h0.3")]
     ist = df.iloc[0]
     assert ist.rebuilt == pytest.approx(0.5) and ist.study == pytest.approx(1.75 / 3)
     assert ist.difference == pytest.approx(0.5 - 1.75 / 3)
@@ -46,15 +49,17 @@ def test_the_comparison_is_each_rebuilt_cell_minus_the_studys_with_the_studys_bo
     assert (ist.ci_low, ist.ci_high) == pytest.approx((lo, hi)) and lo < ist.difference < hi
     assert df.iloc[1][["rebuilt", "study", "difference", "ci_low", "ci_high"]].tolist() == [0, 0, 0, 0, 0]
     ranks = stage.ranking(rebuilt, study)  # IST - PST within each set: 0.5 - 0 rebuilt, 1.75 / 3 - 0 in the study
-    assert ranks[["level", "versus"]].values.tolist() == [["hch_d2.2_h0.3", "pst"]]
+    assert ranks[["level", "versus"]].values.tolist() == [["hch_d2.2_h0.3", "pst"], ["hch_d2.2_h0.3", "pss"]]
     assert (ranks.difference[0], ranks.difference_study[0]) == pytest.approx((0.5, 1.75 / 3))
     assert ranks.ci_low[0] < 0.5 < ranks.ci_high[0] and ranks.ci_low_study[0] < 1.75 / 3 < ranks.ci_high_study[0]
     md = stage.comparison_markdown(df, {"cpu": "AMD EPYC", "torch_cpu_capability": "AVX2",
                                         "dvc_status": ["distill_skills: data/skills (modified)"]}, ranks)
     assert "| IST | hch_d2.2_h0.3 | 50.0 [" in md and f"| {100 * (0.5 - 1.75 / 3):+.1f} [".replace("-", "−") in md
     assert "AMD EPYC (torch CPU capability AVX2)" in md and "| hch_d2.2_h0.3 | PST | +50.0 [" in md
-    verdicts = [verdict(ranks.ci_low[0], ranks.ci_high[0]), verdict(ranks.ci_low_study[0], ranks.ci_high_study[0])]
-    assert md.count("cannot tell") == 2 + verdicts.count("cannot tell") and md.count("IST leads") == verdicts.count(
+    verdicts = [verdict(r.ci_low, r.ci_high, above="rebuilt higher", below="rebuilt lower") for r in df.itertuples()]
+    verdicts += [verdict(lo, hi) for r in ranks.itertuples() for lo, hi in ((r.ci_low, r.ci_high),
+                                                                           (r.ci_low_study, r.ci_high_study))]
+    assert md.count("cannot tell") == verdicts.count("cannot tell") and md.count("IST leads") == verdicts.count(
         "IST leads") > 0  # the study: IST (0.5, 1.0, 0.25) above PST (0, 0, 0)
 
 
