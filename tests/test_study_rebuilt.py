@@ -2,8 +2,6 @@
 
 import hashlib
 import importlib.util
-import os
-import subprocess
 from pathlib import Path
 
 import pytest
@@ -13,7 +11,7 @@ from test_study import FLAGS, HCH, write_run
 from ist.params import ParamError
 from ist.study.bootstrap import bootstrap_difference_ci
 from ist.study.tables import verdict
-from tiny_project import link_project
+from tiny_project import link_project, lock_derived_inputs
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -67,22 +65,7 @@ def test_train_refuses_the_locks_inputs_and_trains_one_level_below_its_own_root_
     tmp = link_project(tmp_path / "proj")
     (tmp / "params.yaml").write_bytes((ROOT / "params.yaml").read_bytes())
     monkeypatch.chdir(tmp)
-    env = {**os.environ, "DVC_NO_ANALYTICS": "1"}
-
-    def run(*cmd):
-        out = subprocess.run(list(cmd), cwd=tmp, env=env, capture_output=True, text=True, timeout=120)
-        assert out.returncode == 0, out.stdout + out.stderr
-
-    (tmp / "dvc.yaml").write_text(yaml.safe_dump({"stages": {
-        "collect_states_actions": {"cmd": "true", "outs": ["data/collect"]},
-        "pca_fastica": {"cmd": "true", "deps": ["data/collect"], "outs": ["data/ica"]},
-        "distill_skills": {"cmd": "true", "deps": ["data/collect", "data/ica"], "outs": ["data/skills"]}}}))
-    for d, name in (("ica", "ica.npz"), ("skills", "skills.pt")):
-        (tmp / "data" / d).mkdir()
-        (tmp / "data" / d / name).write_bytes(d.encode())
-    for cmd in (["git", "init", "-q"], ["dvc", "init", "-q"], ["dvc", "commit", "-f", "-q"], ["git", "add", "-A"],
-                ["git", "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-q", "-m", "tiny"]):
-        run(*cmd)
+    lock_derived_inputs(tmp)
     stage = _load("_study_rebuilt2")
     trained = []
     monkeypatch.setattr(stage.study_unit, "train_unit", lambda params, unit, root: trained.append((unit, root)))

@@ -15,7 +15,7 @@ import yaml
 
 from ist import executor
 from ist.params import ParamError
-from tiny_project import link_project
+from tiny_project import link_project, lock_derived_inputs
 
 ROOT = Path(__file__).resolve().parents[1]
 PARAMS = yaml.safe_load((ROOT / "params.yaml").read_text())
@@ -202,35 +202,16 @@ def test_bad_unit_names_and_uncommitted_code_are_refused_before_training(tmp_pat
 
 def test_a_skill_unit_refuses_key_states_or_skills_other_than_the_locks(tmp_path, monkeypatch):
     """Derived inputs rebuilt on another CPU differ from dvc.lock's: IST/PST/PSS units refuse them, sac does not."""
-    import os
-
     tmp = _project(tmp_path / "proj", monkeypatch)
     stage = _load("_study_unit4", ROOT / "stages" / "study_unit.py")
-    env = {**os.environ, "DVC_NO_ANALYTICS": "1"}
-
-    def run(*cmd):
-        out = subprocess.run(list(cmd), cwd=tmp, env=env, capture_output=True, text=True, timeout=120)
-        assert out.returncode == 0, out.stdout + out.stderr
-
-    (tmp / "dvc.yaml").write_text(yaml.safe_dump({"stages": {
-        "collect_states_actions": {"cmd": "true", "outs": ["data/collect"]},
-        "pca_fastica": {"cmd": "true", "deps": ["data/collect"], "outs": ["data/ica"]},
-        "distill_skills": {"cmd": "true", "deps": ["data/collect", "data/ica"], "outs": ["data/skills"]}}}))
-    for d in ("ica", "skills"):
-        (tmp / "data" / d).mkdir()
-        (tmp / "data" / d / "out.bin").write_bytes(d.encode())
-    run("git", "init", "-q")
-    run("dvc", "init", "-q")
-    run("dvc", "commit", "-f", "-q")
-    run("git", "add", "-A")
-    run("git", "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-q", "-m", "tiny")
+    lock_derived_inputs(tmp)
     trained = []
     monkeypatch.setattr(stage, "train_unit", lambda params, unit: trained.append(unit.name))
     from ist.study import record
 
     assert record.derived_inputs_changed(tmp) == []
     stage.main(["auto-ist-hch"])  # the lock's inputs: it trains
-    (tmp / "data" / "skills" / "out.bin").write_bytes(b"distilled on another CPU")
+    (tmp / "data" / "skills" / "skills.pt").write_bytes(b"distilled on another CPU")
     assert record.derived_inputs_changed(tmp) == ["distill_skills: data/skills (modified)"]
     with pytest.raises(ParamError, match=r"^auto-pss-hca, auto-ist-hcu: the skills' inputs differ from what dvc\.lock "
                                          r"records \(distill_skills: data/skills \(modified\)\)"):
@@ -238,7 +219,7 @@ def test_a_skill_unit_refuses_key_states_or_skills_other_than_the_locks(tmp_path
     assert trained == ["auto-ist-hch"]  # refused before any unit trained
     stage.main(["auto-sac-hca"])  # sac reads neither the key states nor the skills
     assert trained == ["auto-ist-hch", "auto-sac-hca"]
-    assert (tmp / "data" / "skills" / "out.bin").read_bytes() == b"distilled on another CPU"  # nothing rebuilt
+    assert (tmp / "data" / "skills" / "skills.pt").read_bytes() == b"distilled on another CPU"  # nothing rebuilt
 
 
 def test_a_declared_unit_is_frozen_and_up_to_date_in_dvc(unit_run, monkeypatch):

@@ -32,3 +32,29 @@ def link_project(tmp: Path) -> Path:
     (tmp / "data" / "collect").mkdir(parents=True)
     np.savez(tmp / "data" / "collect" / "data.npz", states=np.random.default_rng(0).normal(0, 0.3, (64, 17)))
     return tmp
+
+
+def lock_derived_inputs(tmp: Path) -> None:
+    """Make ``tmp`` a git + DVC project whose dvc.lock records the three skill stages over stand-in outputs.
+
+    ``data/collect`` (the key states above), ``data/ica/ica.npz`` and ``data/skills/skills.pt`` (a few
+    bytes each) are committed as the lock's outputs, so ``dvc status`` of those stages is clean until
+    a test rewrites one of them (a rebuild on another CPU).
+    """
+    import os
+    import subprocess
+
+    import yaml
+
+    env = {**os.environ, "DVC_NO_ANALYTICS": "1"}
+    (tmp / "dvc.yaml").write_text(yaml.safe_dump({"stages": {
+        "collect_states_actions": {"cmd": "true", "outs": ["data/collect"]},
+        "pca_fastica": {"cmd": "true", "deps": ["data/collect"], "outs": ["data/ica"]},
+        "distill_skills": {"cmd": "true", "deps": ["data/collect", "data/ica"], "outs": ["data/skills"]}}}))
+    for d, name in (("ica", "ica.npz"), ("skills", "skills.pt")):
+        (tmp / "data" / d).mkdir(exist_ok=True)
+        (tmp / "data" / d / name).write_bytes(d.encode())
+    for cmd in (["git", "init", "-q"], ["dvc", "init", "-q"], ["dvc", "commit", "-f", "-q"], ["git", "add", "-A"],
+                ["git", "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-q", "-m", "tiny"]):
+        out = subprocess.run(cmd, cwd=tmp, env=env, capture_output=True, text=True, timeout=120)
+        assert out.returncode == 0, out.stdout + out.stderr
