@@ -81,12 +81,12 @@ def train(method: str, level: str, out: Path = OUT) -> Path:
 
 def comparison(rebuilt_root: Path, study_root: Path) -> pd.DataFrame:
     """Each rebuilt cell beside the study's at the same (alpha, method, level): rates, intervals, their difference."""
-    study = load_runs(study_root)
+    rebuilt, study = load_runs(rebuilt_root), load_runs(study_root)
     rows = []
     cells = {(r.alpha, r.method, r.level): (FAMILIES.index(r.family), tuple(r.geometry.values()))
-             for r in load_runs(rebuilt_root)}  # in the table's order: temperature, method, family, geometry
+             for r in rebuilt}  # in the table's order: temperature, method, family, geometry
     for key in sorted(cells, key=lambda k: (k[0] != "auto", k[0], METHODS.index(k[1]), cells[k])):
-        a = sorted([r for r in load_runs(rebuilt_root) if (r.alpha, r.method, r.level) == key], key=lambda r: r.seed)
+        a = sorted([r for r in rebuilt if (r.alpha, r.method, r.level) == key], key=lambda r: r.seed)
         b = sorted([r for r in study if (r.alpha, r.method, r.level) == key], key=lambda r: r.seed)
         if not b:
             continue
