@@ -19,7 +19,6 @@ import hashlib
 import sys
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 import torch
 import yaml
@@ -29,11 +28,11 @@ import study_unit  # noqa: E402  (the unit's training loop, unchanged)
 
 from ist import pipeline  # noqa: E402
 from ist.io import read_json, write_json, write_text  # noqa: E402
-from ist.params import FAMILIES, METHODS, ParamError, load  # noqa: E402
+from ist.params import ParamError, load  # noqa: E402
 from ist.study import plan, record  # noqa: E402
-from ist.study.bootstrap import bootstrap_ci, bootstrap_difference_ci  # noqa: E402
+from ist.study.bootstrap import bootstrap_difference_ci  # noqa: E402
 from ist.study.load import load_runs  # noqa: E402
-from ist.study.tables import cell_text, difference_text, differences, verdict  # noqa: E402
+from ist.study.tables import by_cell, cell_text, difference_text, differences, study_table, verdict  # noqa: E402
 
 OUT = Path("study/rebuilt-skills")
 INPUTS = ("data/collect/data.npz", "data/skills/skills.pt")
@@ -80,24 +79,22 @@ def train(method: str, level: str, out: Path = OUT) -> Path:
 
 
 def comparison(rebuilt_root: Path, study_root: Path) -> pd.DataFrame:
-    """Each rebuilt cell beside the study's at the same (alpha, method, level): rates, intervals, their difference."""
-    rebuilt, study = load_runs(rebuilt_root), load_runs(study_root)
-    rows = []
-    cells = {(r.alpha, r.method, r.level): (FAMILIES.index(r.family), tuple(r.geometry.values()))
-             for r in rebuilt}  # in the table's order: temperature, method, family, geometry
-    for key in sorted(cells, key=lambda k: (k[0] != "auto", k[0], METHODS.index(k[1]), cells[k])):
-        a = sorted([r for r in rebuilt if (r.alpha, r.method, r.level) == key], key=lambda r: r.seed)
-        b = sorted([r for r in study if (r.alpha, r.method, r.level) == key], key=lambda r: r.seed)
-        if not b:
-            continue
-        fa, fb = [r.success for r in a], [r.success for r in b]
-        rate_a, rate_b = float(np.mean([r.success_rate for r in a])), float(np.mean([r.success_rate for r in b]))
-        rows.append({"method": key[1], "level": key[2], "alpha": key[0], "seeds": len(a),
-                     "rebuilt": rate_a, **dict(zip(("rebuilt_low", "rebuilt_high"), bootstrap_ci(fa), strict=True)),
-                     "study": rate_b, **dict(zip(("study_low", "study_high"), bootstrap_ci(fb), strict=True)),
-                     "difference": rate_a - rate_b,
-                     **dict(zip(("ci_low", "ci_high"), bootstrap_difference_ci(fa, fb), strict=True))})
-    return pd.DataFrame(rows, columns=list(COLUMNS))
+    """Each rebuilt cell beside the study's at the same (alpha, method, level): rates, intervals, their difference.
+
+    Both sides are :func:`ist.study.tables.study_table` rows (its rates, intervals and order); a rebuilt
+    cell with no study cell beside it is left out.
+    """
+    runs = {"rebuilt": load_runs(rebuilt_root), "study": load_runs(study_root)}
+    keys = ["alpha", "method", "level"]
+    sides = [study_table(rs)[[*keys, "seeds", "success_rate", "ci_low", "ci_high"]].rename(
+        columns={"success_rate": side, "ci_low": f"{side}_low", "ci_high": f"{side}_high"}) for side, rs in runs.items()]
+    df = sides[0].merge(sides[1].drop(columns="seeds"), on=keys, how="inner")  # keeps the rebuilt table's order
+    cells = {side: by_cell(rs) for side, rs in runs.items()}
+    ci = [bootstrap_difference_ci(*([r.success for r in cells[side][k]] for side in runs))
+          for k in zip(df.alpha, df.method, df.level, strict=True)]
+    df["difference"] = df.rebuilt - df.study
+    df["ci_low"], df["ci_high"] = [c[0] for c in ci], [c[1] for c in ci]
+    return df[list(COLUMNS)].reset_index(drop=True)
 
 
 def ranking(rebuilt_root: Path, study_root: Path) -> pd.DataFrame:

@@ -49,7 +49,7 @@ def _method_key(method: str) -> tuple:
     return (METHODS.index(method), method) if method in METHODS else (len(METHODS), method)
 
 
-def _by_cell(runs: Iterable[Run]) -> dict[tuple[str, str, str], list[Run]]:
+def by_cell(runs: Iterable[Run]) -> dict[tuple[str, str, str], list[Run]]:
     """The runs of each (alpha, method, level), each cell's runs in seed order."""
     cells: dict[tuple[str, str, str], list[Run]] = {}
     for r in runs:
@@ -69,7 +69,7 @@ def study_table(runs: Iterable[Run], *, n_boot: int = N_BOOT, seed: int = 0, lev
     first), method (ist, pst, pss, sac), family and level as in Table 1.
     """
     rows = []
-    for (alpha, method, lvl), rs in _by_cell(runs).items():
+    for (alpha, method, lvl), rs in by_cell(runs).items():
         lo, hi = bootstrap_ci([r.success for r in rs], level=level, n_boot=n_boot, seed=seed, resample=resample)
         rows.append({"method": method, "family": rs[0].family, "level": lvl, "alpha": alpha, "seeds": len(rs),
                      "episodes": min(r.episodes for r in rs),
@@ -96,7 +96,7 @@ def differences(runs: Iterable[Run], *, n_boot: int = N_BOOT, seed: int = 0, lev
     resampled on their own (:func:`ist.study.bootstrap.bootstrap_difference_ci`). A row only where
     both methods have runs. Ordered as the table: temperature, family and level, then method.
     """
-    cells = _by_cell(runs)
+    cells = by_cell(runs)
     rows = []
     for (alpha, method, lvl), rs in cells.items():
         ref = cells.get((alpha, reference, lvl))
@@ -126,7 +126,7 @@ def temperature_differences(runs: Iterable[Run], arm_alpha: Any, *, n_boot: int 
     temperature's seeds and episodes resampled on their own). Ordered as the table: level, then method.
     """
     arm = format_alpha(arm_alpha)
-    cells = _by_cell(runs)
+    cells = by_cell(runs)
     rows = []
     for (alpha, method, lvl), rs in cells.items():
         auto = cells.get(("auto", method, lvl))
@@ -166,7 +166,7 @@ def success_within(runs: Iterable[Run], steps: int) -> pd.DataFrame:
     if steps < 1:
         raise ValueError(f"steps must be >= 1, got {steps}")
     rows = []
-    for (alpha, method, level), rs in _by_cell(runs).items():
+    for (alpha, method, level), rs in by_cell(runs).items():
         within = [float(((r.success == 1) & (r.lengths <= steps)).mean()) for r in rs]
         rows.append({"method": method, "family": rs[0].family, "level": level, "alpha": alpha, "seeds": len(rs),
                      "steps": steps, "success_rate": float(np.mean([r.success_rate for r in rs])),
