@@ -8,6 +8,7 @@ params, one population of the level's seeds), below study/rebuilt-skills/runs (t
 and compares each cell with the study's: the difference and its interval from the study's bootstrap.
 
     python stages/study_rebuilt.py train ist hch_d2.2_h0.3   # one level's seeds (resumes from its checkpoint)
+    python stages/study_rebuilt.py train ist hch_d2.2_h0.3 --alpha 0.5   # the temperature arm's unit
     python stages/study_rebuilt.py compare                   # study/rebuilt-skills/comparison.{csv,md}, differences.csv
 """
 
@@ -57,10 +58,17 @@ def inputs_record(changed: list[str]) -> dict:
             "dvc_status": changed}
 
 
-def train(method: str, level: str, out: Path = OUT) -> Path:
-    """Train ``level``'s seeds of ``method`` (a skill method) on the work tree's rebuilt inputs, below ``out``/runs."""
+def train(method: str, level: str, out: Path = OUT, alpha: str = "auto") -> Path:
+    """Train ``level``'s seeds of ``method`` (a skill method) on the work tree's rebuilt inputs, below ``out``/runs.
+
+    ``alpha`` picks the unit: ``auto`` (the main grid's) or the temperature arm's fixed value (``0.5``).
+    """
     params = load()
-    unit = plan.find_unit(params, f"auto-{method}-{level.split('_')[0]}")
+    try:
+        alpha = plan.format_alpha(alpha)
+    except ValueError as e:
+        raise ParamError(f"--alpha: {e}") from None
+    unit = plan.find_unit(params, f"{alpha}-{method}-{level.split('_')[0]}")
     lv = [x for x in unit.levels if x.name == level]
     if unit.method == "sac" or not lv:
         raise ParamError(f"study_rebuilt: a skill method (ist, pst, pss) and one of its unit's levels "
@@ -144,10 +152,11 @@ def cli(argv: list[str]) -> None:
     t = sub.add_parser("train", help="one level's seeds of a skill method on the rebuilt inputs")
     t.add_argument("method", choices=["ist", "pst", "pss"])
     t.add_argument("level", help="a study level, e.g. hch_d2.2_h0.3")
+    t.add_argument("--alpha", default="auto", help="the unit's temperature: auto, or the arm's (0.5)")
     sub.add_parser("compare", help="write study/rebuilt-skills/comparison.{csv,md}")
     a = ap.parse_args(argv)
     if a.cmd == "train":
-        pipeline.run_stage(train, a.method, a.level)
+        pipeline.run_stage(train, a.method, a.level, OUT, a.alpha)
     else:
         pipeline.run_stage(compare)
 

@@ -90,6 +90,14 @@ def test_train_refuses_the_locks_inputs_and_trains_one_level_below_its_own_root_
     assert rec["md5"]["data/collect/data.npz"] == hashlib.md5((tmp / "data/collect/data.npz").read_bytes()).hexdigest()
     assert rec["lock_md5"]["data/skills"].endswith(".dir") and rec["dvc_status"] == [
         "distill_skills: data/skills (modified)"]
+    stage.train("ist", "hch_d2.2_h0.3", out, alpha=0.5)  # the temperature arm's unit, its one level
+    assert (trained[-1][0].name, trained[-1][0].alpha, [lv.name for lv in trained[-1][0].levels]) == \
+        ("0.5-ist-hch", "0.5", ["hch_d2.2_h0.3"])
+    with pytest.raises(ParamError, match=r"unknown study unit '0\.7-ist-hch'; allowed: .*0\.5-ist-hch"):
+        stage.train("ist", "hch_d2.2_h0.3", out, alpha="0.7")
+    with pytest.raises(ParamError, match=r"--alpha: alpha must be 'auto' or a number, got 'hot'"):
+        stage.train("ist", "hch_d2.2_h0.3", out, alpha="hot")
+    del trained[1:]
     skills.write_bytes(b"distilled on a third CPU")
     with pytest.raises(ParamError, match=r"inputs\.json names other rebuilt inputs than the work tree's"):
         stage.train("pss", "hch_d3.2_h0.35", out)
