@@ -9,7 +9,8 @@ and compares each cell with the study's: the difference and its interval from th
 
     python stages/study_rebuilt.py train ist hch_d2.2_h0.3   # one level's seeds (resumes from its checkpoint)
     python stages/study_rebuilt.py train ist hch_d2.2_h0.3 --alpha 0.5   # the temperature arm's unit
-    python stages/study_rebuilt.py compare                   # study/rebuilt-skills/comparison.{csv,md}, differences.csv
+    python stages/study_rebuilt.py compare                   # study/rebuilt-skills/comparison.{csv,md}, differences.csv,
+                                                             # temperature.csv (once an arm level is there)
 """
 
 from __future__ import annotations
@@ -33,7 +34,8 @@ from ist.params import ParamError, load  # noqa: E402
 from ist.study import plan, record  # noqa: E402
 from ist.study.bootstrap import bootstrap_difference_ci  # noqa: E402
 from ist.study.load import load_runs  # noqa: E402
-from ist.study.tables import by_cell, cell_text, difference_text, differences, study_table, verdict  # noqa: E402
+from ist.study.tables import (  # noqa: E402
+    by_cell, cell_text, difference_text, differences, study_table, temperature_differences, verdict)
 
 OUT = Path("study/rebuilt-skills")
 INPUTS = ("data/collect/data.npz", "data/skills/skills.pt")
@@ -112,7 +114,27 @@ def ranking(rebuilt_root: Path, study_root: Path) -> pd.DataFrame:
     return mine.merge(theirs, on=keys, how="left", suffixes=("", "_study")).drop(columns="family")
 
 
-def comparison_markdown(df: pd.DataFrame, inputs: dict, ranks: pd.DataFrame | None = None) -> str:
+def temperature(rebuilt_root: Path, study_root: Path, arm_alpha) -> pd.DataFrame:
+    """Each method at the arm's ``arm_alpha`` minus itself at auto within the rebuilt runs, beside the study's.
+
+    ist.study.tables.temperature_differences of each set; a study column is NaN where the study
+    has not run that method's arm yet.
+    """
+    mine = temperature_differences(load_runs(rebuilt_root), arm_alpha)
+    theirs = temperature_differences(load_runs(study_root), arm_alpha)
+    keys = ["method", "family", "level", "alpha"]
+    return mine.merge(theirs, on=keys, how="left", suffixes=("", "_study")).drop(columns="family")
+
+
+def _beside(r, above: str = "IST leads", below: str = "IST trails") -> list[str]:
+    """A merged row's rebuilt and study differences as 'difference [interval]: verdict' ('not run' where NaN)."""
+    return [f"{difference_text(d, lo, hi)}: {verdict(lo, hi, above=above, below=below)}".replace("-", "−")
+            if d == d else "not run"
+            for d, lo, hi in ((r.difference, r.ci_low, r.ci_high), (r.difference_study, r.ci_low_study, r.ci_high_study))]
+
+
+def comparison_markdown(df: pd.DataFrame, inputs: dict, ranks: pd.DataFrame | None = None,
+                        temps: pd.DataFrame | None = None) -> str:
     lines = ["# Skills rebuilt on another CPU, beside the study's\n",
              f"Success rate (%) within the training episodes, 95 % interval from the study's two-level bootstrap; "
              f"rebuilt on {inputs['cpu']} (torch CPU capability {inputs['torch_cpu_capability']}), inputs other "
@@ -126,11 +148,14 @@ def comparison_markdown(df: pd.DataFrame, inputs: dict, ranks: pd.DataFrame | No
     if ranks is not None and len(ranks):
         lines += ["", "IST against each method, within each set of runs (the study's differences.csv and its verdicts):",
                   "", "| Level | IST − | Rebuilt skills | The study's |", "|---|---|---|---|"]
-        for r in ranks.itertuples():
-            cells = [f"{difference_text(d, lo, hi)}: {verdict(lo, hi)}".replace("-", "−") if d == d else "not run"
-                     for d, lo, hi in ((r.difference, r.ci_low, r.ci_high),
-                                       (r.difference_study, r.ci_low_study, r.ci_high_study))]
-            lines.append(f"| {r.level} | {r.versus.upper()} | {cells[0]} | {cells[1]} |")
+        lines += [f"| {r.level} | {r.versus.upper()} | " + " | ".join(_beside(r)) + " |" for r in ranks.itertuples()]
+    if temps is not None and len(temps):
+        arm = temps.alpha.iloc[0]
+        lines += ["", f"Each method at the temperature arm's fixed alpha {arm} against itself at auto, within each set "
+                  "of runs (the study's temperature.csv):", "",
+                  f"| Level | Method: {arm} − auto | Rebuilt skills | The study's |", "|---|---|---|---|"]
+        lines += [f"| {r.level} | {r.method.upper()} | " + " | ".join(_beside(r, f"{arm} higher", f"{arm} lower"))
+                  + " |" for r in temps.itertuples()]
     return "\n".join(lines) + "\n"
 
 
@@ -139,9 +164,12 @@ def compare(out: Path = OUT, study_root: Path = study_unit.ROOT) -> pd.DataFrame
     if not (out / "inputs.json").exists():
         raise ParamError(f"{out}/inputs.json is missing: train a level first (python stages/study_rebuilt.py train ...)")
     df, ranks = comparison(out / "runs", study_root), ranking(out / "runs", study_root)
+    temps = temperature(out / "runs", study_root, load()["study"]["arm_alpha"])
     df.to_csv(out / "comparison.csv", index=False)
     ranks.to_csv(out / "differences.csv", index=False)
-    write_text(out / "comparison.md", comparison_markdown(df, read_json(out / "inputs.json"), ranks))
+    if len(temps):
+        temps.to_csv(out / "temperature.csv", index=False)
+    write_text(out / "comparison.md", comparison_markdown(df, read_json(out / "inputs.json"), ranks, temps))
     print(df.to_string(index=False))
     return df
 

@@ -103,3 +103,24 @@ def test_train_refuses_the_locks_inputs_and_trains_one_level_below_its_own_root_
         stage.train("pss", "hch_d3.2_h0.35", out)
     assert len(trained) == 1
     assert yaml.safe_load((out / "inputs.json").read_text()) == rec  # the first rebuild's record kept
+
+
+def test_the_arm_is_each_method_at_its_fixed_alpha_minus_itself_at_auto_within_each_set(tmp_path):
+    stage = _load("_study_rebuilt3")
+    study, rebuilt = tmp_path / "study", tmp_path / "rebuilt"
+    for seed, flags in FLAGS.items():  # auto rates 0.5, 1.0, 0.25 in both sets; the study's arm not run yet
+        for root in (study, rebuilt):
+            write_run(root, "auto", "ist", "hch", HCH[0], seed, flags)
+        write_run(rebuilt, "0.5", "ist", "hch", HCH[0], seed, [1, 1, 1, 1])  # rate 1.0 at alpha 0.5
+    write_run(study, "0.5", "sac", "hch", HCH[0], 0, [0, 0, 0, 0])  # no sac at auto: no row
+    temps = stage.temperature(rebuilt, study, 0.5)
+    assert temps[["method", "level", "alpha"]].values.tolist() == [["ist", "hch_d2.2_h0.3", "0.5"]]
+    r = temps.iloc[0]
+    assert r.difference == pytest.approx(1.0 - 1.75 / 3) and r.ci_low <= r.difference <= r.ci_high
+    assert r.difference_study != r.difference_study  # NaN: the study has no IST at 0.5
+    assert stage.comparison(rebuilt, study).level.tolist() == ["hch_d2.2_h0.3"]  # the arm has no study cell
+    md = stage.comparison_markdown(stage.comparison(rebuilt, study), {"cpu": "AMD EPYC", "torch_cpu_capability": "AVX2",
+                                                                     "dvc_status": []}, None, temps)
+    cell = f"{100 * (1.0 - 1.75 / 3):+.1f} [".replace("-", "−")
+    assert f"| hch_d2.2_h0.3 | IST | {cell}" in md and md.rstrip().endswith("| not run |")
+    assert "Method: 0.5 − auto" in md
