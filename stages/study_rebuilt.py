@@ -33,7 +33,7 @@ from ist.io import read_json, write_json, write_text  # noqa: E402
 from ist.params import ParamError, load  # noqa: E402
 from ist.study import plan, record  # noqa: E402
 from ist.study.bootstrap import bootstrap_difference_ci  # noqa: E402
-from ist.study.load import load_runs  # noqa: E402
+from ist.study.load import Run, load_runs  # noqa: E402
 from ist.study.tables import (  # noqa: E402
     by_cell, cell_text, difference_text, differences, study_table, temperature_differences, verdict)
 
@@ -88,13 +88,13 @@ def train(method: str, level: str, out: Path = OUT, alpha: str = "auto") -> Path
     return study_unit.train_unit(params, dataclasses.replace(unit, levels=tuple(lv), shards=1), root=out / "runs")
 
 
-def comparison(rebuilt_root: Path, study_root: Path) -> pd.DataFrame:
+def comparison(rebuilt: list[Run], study: list[Run]) -> pd.DataFrame:
     """Each rebuilt cell beside the study's at the same (alpha, method, level): rates, intervals, their difference.
 
     Both sides are :func:`ist.study.tables.study_table` rows (its rates, intervals and order); a rebuilt
     cell with no study cell beside it is left out.
     """
-    runs = {"rebuilt": load_runs(rebuilt_root), "study": load_runs(study_root)}
+    runs = {"rebuilt": rebuilt, "study": study}
     keys = ["alpha", "method", "level"]
     sides = [study_table(rs)[[*keys, "seeds", "success_rate", "ci_low", "ci_high"]].rename(
         columns={"success_rate": side, "ci_low": f"{side}_low", "ci_high": f"{side}_high"}) for side, rs in runs.items()]
@@ -107,23 +107,24 @@ def comparison(rebuilt_root: Path, study_root: Path) -> pd.DataFrame:
     return df[list(COLUMNS)].reset_index(drop=True)
 
 
-def ranking(rebuilt_root: Path, study_root: Path) -> pd.DataFrame:
+def _within_each(table, rebuilt: list[Run], study: list[Run], keys: list[str]) -> pd.DataFrame:
+    """``table`` of the rebuilt runs with the study's beside it (columns ``*_study``, NaN where the study has none)."""
+    return table(rebuilt).merge(table(study), on=keys, how="left", suffixes=("", "_study")).drop(columns="family")
+
+
+def ranking(rebuilt: list[Run], study: list[Run]) -> pd.DataFrame:
     """IST minus each other method within the rebuilt runs (ist.study.tables.differences), beside the study's."""
-    mine, theirs = differences(load_runs(rebuilt_root)), differences(load_runs(study_root))
-    keys = ["family", "level", "alpha", "versus"]
-    return mine.merge(theirs, on=keys, how="left", suffixes=("", "_study")).drop(columns="family")
+    return _within_each(differences, rebuilt, study, ["family", "level", "alpha", "versus"])
 
 
-def temperature(rebuilt_root: Path, study_root: Path, arm_alpha) -> pd.DataFrame:
+def temperature(rebuilt: list[Run], study: list[Run], arm_alpha) -> pd.DataFrame:
     """Each method at the arm's ``arm_alpha`` minus itself at auto within the rebuilt runs, beside the study's.
 
     ist.study.tables.temperature_differences of each set; a study column is NaN where the study
     has not run that method's arm yet.
     """
-    mine = temperature_differences(load_runs(rebuilt_root), arm_alpha)
-    theirs = temperature_differences(load_runs(study_root), arm_alpha)
-    keys = ["method", "family", "level", "alpha"]
-    return mine.merge(theirs, on=keys, how="left", suffixes=("", "_study")).drop(columns="family")
+    return _within_each(lambda runs: temperature_differences(runs, arm_alpha), rebuilt, study,
+                        ["method", "family", "level", "alpha"])
 
 
 def _beside(r, above: str = "IST leads", below: str = "IST trails") -> list[str]:
@@ -163,8 +164,9 @@ def compare(out: Path = OUT, study_root: Path = study_unit.ROOT) -> pd.DataFrame
     """Write ``out``/comparison.csv and comparison.md from the rebuilt runs below ``out``/runs."""
     if not (out / "inputs.json").exists():
         raise ParamError(f"{out}/inputs.json is missing: train a level first (python stages/study_rebuilt.py train ...)")
-    df, ranks = comparison(out / "runs", study_root), ranking(out / "runs", study_root)
-    temps = temperature(out / "runs", study_root, load()["study"]["arm_alpha"])
+    rebuilt, study = load_runs(out / "runs"), load_runs(study_root)  # read once, for all three tables
+    df, ranks = comparison(rebuilt, study), ranking(rebuilt, study)
+    temps = temperature(rebuilt, study, load()["study"]["arm_alpha"])
     df.to_csv(out / "comparison.csv", index=False)
     ranks.to_csv(out / "differences.csv", index=False)
     if len(temps):

@@ -10,6 +10,7 @@ from test_study import FLAGS, HCH, write_run
 
 from ist.params import ParamError
 from ist.study.bootstrap import bootstrap_difference_ci
+from ist.study.load import load_runs
 from ist.study.tables import verdict
 from tiny_project import link_project, lock_derived_inputs
 
@@ -36,7 +37,7 @@ def test_the_comparison_is_each_rebuilt_cell_minus_the_studys_with_the_studys_bo
         write_run(rebuilt, "auto", "ist", "hch", HCH[0], seed, flags)
         write_run(rebuilt, "auto", "pst", "hch", HCH[0], seed, [0, 0, 0, 0])
     write_run(rebuilt, "auto", "ist", "hch", HCH[1], 0, [1, 1, 1, 1])  # no study cell beside it: left out
-    df = stage.comparison(rebuilt, study)
+    df = stage.comparison(load_runs(rebuilt), load_runs(study))
     assert list(df.columns) == list(stage.COLUMNS)
     assert [(r.method, r.level) for r in df.itertuples()] == [("ist", "hch_d2.2_h0.3"), ("pst", "hch_d2.2_h0.3"),
                                                               ("pss", "hch_d2.2_h0.3")]
@@ -46,7 +47,7 @@ def test_the_comparison_is_each_rebuilt_cell_minus_the_studys_with_the_studys_bo
     lo, hi = bootstrap_difference_ci(list(rebuilt_flags.values()), list(FLAGS.values()))
     assert (ist.ci_low, ist.ci_high) == pytest.approx((lo, hi)) and lo < ist.difference < hi
     assert df.iloc[1][["rebuilt", "study", "difference", "ci_low", "ci_high"]].tolist() == [0, 0, 0, 0, 0]
-    ranks = stage.ranking(rebuilt, study)  # IST - PST within each set: 0.5 - 0 rebuilt, 1.75 / 3 - 0 in the study
+    ranks = stage.ranking(load_runs(rebuilt), load_runs(study))  # IST - PST within each set: 0.5 - 0 rebuilt, 1.75 / 3 - 0 in the study
     assert ranks[["level", "versus"]].values.tolist() == [["hch_d2.2_h0.3", "pst"], ["hch_d2.2_h0.3", "pss"]]
     assert (ranks.difference[0], ranks.difference_study[0]) == pytest.approx((0.5, 1.75 / 3))
     assert ranks.ci_low[0] < 0.5 < ranks.ci_high[0] and ranks.ci_low_study[0] < 1.75 / 3 < ranks.ci_high_study[0]
@@ -113,13 +114,13 @@ def test_the_arm_is_each_method_at_its_fixed_alpha_minus_itself_at_auto_within_e
             write_run(root, "auto", "ist", "hch", HCH[0], seed, flags)
         write_run(rebuilt, "0.5", "ist", "hch", HCH[0], seed, [1, 1, 1, 1])  # rate 1.0 at alpha 0.5
     write_run(study, "0.5", "sac", "hch", HCH[0], 0, [0, 0, 0, 0])  # no sac at auto: no row
-    temps = stage.temperature(rebuilt, study, 0.5)
+    temps = stage.temperature(load_runs(rebuilt), load_runs(study), 0.5)
     assert temps[["method", "level", "alpha"]].values.tolist() == [["ist", "hch_d2.2_h0.3", "0.5"]]
     r = temps.iloc[0]
     assert r.difference == pytest.approx(1.0 - 1.75 / 3) and r.ci_low <= r.difference <= r.ci_high
     assert r.difference_study != r.difference_study  # NaN: the study has no IST at 0.5
-    assert stage.comparison(rebuilt, study).level.tolist() == ["hch_d2.2_h0.3"]  # the arm has no study cell
-    md = stage.comparison_markdown(stage.comparison(rebuilt, study), {"cpu": "AMD EPYC", "torch_cpu_capability": "AVX2",
+    assert stage.comparison(load_runs(rebuilt), load_runs(study)).level.tolist() == ["hch_d2.2_h0.3"]  # the arm has no study cell
+    md = stage.comparison_markdown(stage.comparison(load_runs(rebuilt), load_runs(study)), {"cpu": "AMD EPYC", "torch_cpu_capability": "AVX2",
                                                                      "dvc_status": []}, None, temps)
     cell = f"{100 * (1.0 - 1.75 / 3):+.1f} [".replace("-", "−")
     assert f"| hch_d2.2_h0.3 | IST | {cell}" in md and md.rstrip().endswith("| not run |")
