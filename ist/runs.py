@@ -14,6 +14,7 @@ populations (:func:`ist.executor.shard_jobs`), and one directory a run::
 from __future__ import annotations
 
 import hashlib
+import json
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +27,8 @@ UPSTREAM = {"ist": ("data/skills/skills.pt", "distill_skills"), "pst": ("data/di
             "pss": ("data/diayn/policy.pt", "pretrain_diayn")}
 DIRS = {"ist": {"skills_dir": "data/skills"}, "pst": {"diayn_dir": "data/diayn"}, "pss": {"diayn_dir": "data/diayn"}}
 KEY_STATES = ("data/collect/data.npz", "collect_states_actions")
+# the study's own copies (ist.study.inputs): IST's skills, and the key states' bound in place of the key states
+STUDY_SKILLS, STUDY_BOUND = "skills.pt", "key_states_bound.json"
 
 Plan = list[tuple[str, dict, int]]
 
@@ -36,25 +39,40 @@ def plan(params: dict) -> Plan:
     return [(family, geometry, seed) for family, geometry in target_levels(params) for seed in seeds]
 
 
-def method_jobs(method: str, params: dict, stage: str = "transfer") -> tuple[Plan, list[executor.ShardJob]]:
+def method_jobs(method: str, params: dict, stage: str = "transfer",
+                inputs_dir: str | Path | None = None) -> tuple[Plan, list[executor.ShardJob]]:
     """The plan of ``method`` at ``params`` and its shards, each with a checkpoint that outlives an interrupted stage.
 
     Every shard resumes from its checkpoint, keyed by ``stage`` (whose dvc.yaml deps give the code
     digest), the transfer params, the shard's runs and the digests of the upstream files (other
     skills or key states never resume an old checkpoint). Fails with the stage to run when an
     upstream output is missing.
+
+    ``inputs_dir`` (the study's: ist.study.inputs) replaces the pipeline's derived inputs: IST's skills
+    are its ``skills.pt`` and every skill method's input bound its ``key_states_bound.json``
+    (:func:`ist.transfer.state_bound_record` of the key states), the same bound, bit for bit, as the
+    key states it was written from give.
     """
     tp = params["transfer"]
+    dirs = dict(DIRS.get(method, {}))
+    upstream_file = UPSTREAM.get(method)
+    if inputs_dir is not None and method == "ist":
+        dirs["skills_dir"] = str(inputs_dir)
+        upstream_file = (Path(inputs_dir) / STUDY_SKILLS, "ist.study.inputs")
     upstream = ""
-    if method in UPSTREAM:
-        upstream = hashlib.md5(pipeline.require(*UPSTREAM[method]).read_bytes()).hexdigest()
+    if upstream_file:
+        upstream = hashlib.md5(pipeline.require(*upstream_file).read_bytes()).hexdigest()
     kwargs: dict[str, Any] = {"device": params["device"], "compile": params["compile"]}
     if method in DIRS:  # the skills' input bound, from the key states S~ (picklable: it travels to Ray tasks)
-        states = pipeline.require(*KEY_STATES)
-        kwargs["inputs"] = transfer.source_state_bound(states, tp["input_clip"])
+        if inputs_dir is None:
+            states = pipeline.require(*KEY_STATES)
+            kwargs["inputs"] = transfer.source_state_bound(states, tp["input_clip"])
+        else:
+            states = pipeline.require(Path(inputs_dir) / STUDY_BOUND, "ist.study.inputs")
+            kwargs["inputs"] = transfer.stored_state_bound(json.loads(states.read_text()), tp["input_clip"])
         upstream += hashlib.md5(states.read_bytes()).hexdigest()
     runs = plan(params)
-    jobs = executor.shard_jobs(method, runs, tp, dirs=DIRS.get(method, {}), kwargs=kwargs,
+    jobs = executor.shard_jobs(method, runs, tp, dirs=dirs, kwargs=kwargs,
                                checkpoint=lambda part: pipeline.checkpoint_path(stage, method, part, tp, upstream))
     return runs, jobs
 

@@ -93,6 +93,19 @@ def source_state_bound(collect_npz: str | Path, clip: float) -> InputBound:
         return InputBound.from_states(d["states"], clip)
 
 
+def state_bound_record(collect_npz: str | Path) -> dict[str, Any]:
+    """The statistics :class:`InputBound` keeps of the key states in ``collect_npz``, as plain floats (JSON-exact)."""
+    with np.load(collect_npz) as d:
+        b = InputBound.from_states(d["states"], math.inf)
+        n = int(d["states"].shape[0])
+    return {"mean": b.mean.tolist(), "std": b.std.tolist(), "n_states": n}
+
+
+def stored_state_bound(record: dict[str, Any], clip: float) -> InputBound:
+    """The :class:`InputBound` of a :func:`state_bound_record`: the same arrays, bit for bit, as from the states."""
+    return InputBound(np.asarray(record["mean"], dtype=np.float64), np.asarray(record["std"], dtype=np.float64), clip)
+
+
 class SkillSet:
     """k skills evaluated together: source observations (M, 17) -> actions (M, k, n), one forward for all.
 

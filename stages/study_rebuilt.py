@@ -1,15 +1,16 @@
-"""The study's sensitivity to its skills' rebuild: skill-method levels on skills rebuilt by another CPU.
+"""The study's sensitivity to its skills' build: skill-method levels on skills rebuilt by another CPU.
 
-Not part of Table 1. `dvc repro` of collect_states_actions, pca_fastica and distill_skills on an
-AVX2-only CPU writes other key states and other distilled skills than dvc.lock's (docs/reproducibility.md),
-so a user who rebuilds them there trains on other skills than the study did. This trains a study
-level's seeds on the work tree's rebuilt inputs, exactly as a unit would (ist.study.plan, the unit's
-params, one population of the level's seeds), below study/rebuilt-skills/runs (the study's layout),
-and compares each cell with the study's: the difference and its interval from the study's bootstrap.
+Not part of Table 1. `dvc repro` of collect_states_actions, pca_fastica and distill_skills writes other
+key states and other distilled skills on another CPU (docs/reproducibility.md): the Intel Xeons wrote
+dvc.lock's, the AVX2-only AMD EPYC the ones the study trains on (study/inputs, ist.study.inputs). This
+trains a study level's seeds on the work tree's data/skills and data/collect, exactly as a unit would
+(ist.study.plan, the unit's params, one population of the level's seeds), below study/xeon-skills/runs
+(the study's layout; --out for another build), and compares each cell with the study's: the
+difference and its interval from the study's bootstrap.
 
     python stages/study_rebuilt.py train ist hch_d2.2_h0.3   # one level's seeds (resumes from its checkpoint)
     python stages/study_rebuilt.py train ist hch_d2.2_h0.3 --alpha 0.5   # the temperature arm's unit
-    python stages/study_rebuilt.py compare                   # study/rebuilt-skills/comparison.{csv,md}, differences.csv,
+    python stages/study_rebuilt.py compare                   # study/xeon-skills/comparison.{csv,md}, differences.csv,
                                                              # temperature.csv (once an arm level is there)
 """
 
@@ -17,13 +18,11 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import hashlib
 import sys
 from pathlib import Path
 
 import pandas as pd
 import torch
-import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import study_unit  # noqa: E402  (the unit's training loop, unchanged)
@@ -31,33 +30,21 @@ import study_unit  # noqa: E402  (the unit's training loop, unchanged)
 from ist import pipeline  # noqa: E402
 from ist.io import read_json, write_json, write_text  # noqa: E402
 from ist.params import ParamError, load  # noqa: E402
-from ist.study import plan, record  # noqa: E402
+from ist.study import inputs, plan, record  # noqa: E402
 from ist.study.bootstrap import bootstrap_difference_ci  # noqa: E402
 from ist.study.load import Run, load_runs  # noqa: E402
 from ist.study.tables import (  # noqa: E402
     by_cell, cell_text, difference_text, differences, study_table, temperature_differences, verdict)
 
-OUT = Path("study/rebuilt-skills")
-INPUTS = ("data/collect/data.npz", "data/skills/skills.pt")
+OUT = Path("study/xeon-skills")
 COLUMNS = ("method", "level", "alpha", "seeds", "rebuilt", "rebuilt_low", "rebuilt_high", "study", "study_low",
            "study_high", "difference", "ci_low", "ci_high")
 
 
-def md5(path: str | Path) -> str:
-    h = hashlib.md5()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
-def inputs_record(changed: list[str]) -> dict:
-    """What the rebuilt inputs are: their md5s beside the lock's directory hashes, and the CPU that made them."""
-    lock = yaml.safe_load(Path("dvc.lock").read_text())["stages"]
-    locked = {o["path"]: o["md5"] for s in record.DERIVED_INPUT_STAGES for o in lock[s]["outs"]}
+def inputs_record() -> dict:
+    """What the work tree's rebuilt inputs are: their DVC directory hashes, and the CPU that trains on them."""
     return {"cpu": record.cpu_model(), "torch_cpu_capability": torch.backends.cpu.get_cpu_capability(),
-            "md5": {p: md5(p) for p in INPUTS}, "lock_md5": {p: locked[p] for p in ("data/collect", "data/skills")},
-            "dvc_status": changed}
+            "source": {p: inputs.dvc_dir_md5(p) for p in ("data/skills", "data/collect")}}
 
 
 def train(method: str, level: str, out: Path = OUT, alpha: str = "auto") -> Path:
@@ -78,14 +65,18 @@ def train(method: str, level: str, out: Path = OUT, alpha: str = "auto") -> Path
     dirty = record.uncommitted()
     if dirty:
         raise ParamError(f"the training code differs from HEAD ({', '.join(dirty[:5])}): commit it first")
-    changed = record.derived_inputs_changed()
-    if not changed:
-        raise ParamError("the skills' inputs are dvc.lock's: train the study's unit instead (stages/study_unit.py)")
-    rec = inputs_record(changed)
-    if (out / "inputs.json").exists() and read_json(out / "inputs.json")["md5"] != rec["md5"]:
-        raise ParamError(f"{out}/inputs.json names other rebuilt inputs than the work tree's: one rebuild a directory")
-    write_json(out / "inputs.json", rec)
-    return study_unit.train_unit(params, dataclasses.replace(unit, levels=tuple(lv), shards=1), root=out / "runs")
+    if inputs.matches_source():
+        raise ParamError(f"the work tree's skills are the build {inputs.DIR} was written from: "
+                         "train the study's unit instead (stages/study_unit.py)")
+    rec = inputs_record()
+    if (out / "inputs.json").exists():
+        if read_json(out / "inputs.json")["source"] != rec["source"]:
+            raise ParamError(f"{out}/inputs.json names other rebuilt inputs than the work tree's: "
+                             "one build a directory (--out)")
+    else:
+        write_json(out / "inputs.json", rec)
+    return study_unit.train_unit(params, dataclasses.replace(unit, levels=tuple(lv), shards=1), root=out / "runs",
+                                 inputs_dir=None)
 
 
 def comparison(rebuilt: list[Run], study: list[Run]) -> pd.DataFrame:
@@ -134,12 +125,13 @@ def _beside(r, above: str = "IST leads", below: str = "IST trails") -> list[str]
             for d, lo, hi in ((r.difference, r.ci_low, r.ci_high), (r.difference_study, r.ci_low_study, r.ci_high_study))]
 
 
-def comparison_markdown(df: pd.DataFrame, inputs: dict, ranks: pd.DataFrame | None = None,
+def comparison_markdown(df: pd.DataFrame, build: dict, ranks: pd.DataFrame | None = None,
                         temps: pd.DataFrame | None = None) -> str:
     lines = ["# Skills rebuilt on another CPU, beside the study's\n",
              f"Success rate (%) within the training episodes, 95 % interval from the study's two-level bootstrap; "
-             f"rebuilt on {inputs['cpu']} (torch CPU capability {inputs['torch_cpu_capability']}), inputs other "
-             f"than dvc.lock's: {'; '.join(inputs['dvc_status'])}. Not part of Table 1.\n",
+             f"skills built on {build['cpu']} (torch CPU capability {build['torch_cpu_capability']}), "
+             f"data/skills {build['source']['data/skills']}, data/collect {build['source']['data/collect']}. "
+             "Not part of Table 1.\n",
              "| Method | Level | Rebuilt skills | The study's | Rebuilt − study |", "|---|---|---|---|---|"]
     for r in df.itertuples():
         diff = difference_text(r.difference, r.ci_low, r.ci_high).replace("-", "−")
@@ -183,12 +175,14 @@ def cli(argv: list[str]) -> None:
     t.add_argument("method", choices=["ist", "pst", "pss"])
     t.add_argument("level", help="a study level, e.g. hch_d2.2_h0.3")
     t.add_argument("--alpha", default="auto", help="the unit's temperature: auto, or the arm's (0.5)")
-    sub.add_parser("compare", help="write study/rebuilt-skills/comparison.{csv,md}")
+    t.add_argument("--out", type=Path, default=OUT, help=f"where this build's runs go (default {OUT})")
+    c = sub.add_parser("compare", help=f"write {OUT}/comparison.{{csv,md}}")
+    c.add_argument("--out", type=Path, default=OUT, help=f"the build's directory (default {OUT})")
     a = ap.parse_args(argv)
     if a.cmd == "train":
-        pipeline.run_stage(train, a.method, a.level, OUT, a.alpha)
+        pipeline.run_stage(train, a.method, a.level, a.out, a.alpha)
     else:
-        pipeline.run_stage(compare)
+        pipeline.run_stage(compare, a.out)
 
 
 if __name__ == "__main__":

@@ -1,7 +1,8 @@
 """Stage skills_alone of study/dvc.yaml: every primitive and independent skill held alone on every Table 1 level.
 
 Where a method never succeeds, this is the first measured cause to look at: how far each skill it
-combines gets on its own, and whether any succeeds (ist/study/skills_alone.py says how).
+combines gets on its own, and whether any succeeds (ist/study/skills_alone.py says how), on the
+study's skills (study/inputs).
 
 Output: reports/study/skills_alone.csv (one row a skill set x skill x level) and skills_alone.md.
 
@@ -15,16 +16,18 @@ import pandas as pd
 
 from ist import pipeline
 from ist.io import write_text
-from ist.params import load
+from ist.params import ParamError, load
 from ist.report import FAMILY_LABELS, level_label
+from ist.study import inputs
 from ist.study import skills_alone as sa
 
 
 def main(episodes: int = 3) -> None:
     params = load()
-    for path, stage in (("data/skills/skills.pt", "distill_skills"), ("data/diayn/policy.pt", "pretrain_diayn"),
-                        ("data/collect/data.npz", "collect_states_actions")):
-        pipeline.require(path, stage)
+    pipeline.require("data/diayn/policy.pt", "pretrain_diayn")
+    bad = inputs.problems()
+    if bad:
+        raise ParamError(f"the study's inputs: {'; '.join(bad)} (`git checkout -- {inputs.DIR}` restores them)")
     rows = sa.skills_alone(params, episodes=episodes)
     labels = {r["level"]: f"{FAMILY_LABELS[r['family']]} {level_label(r['geometry'])}" for r in rows}
     write_text("reports/study/skills_alone.csv", pd.DataFrame(rows, columns=sa.COLUMNS).to_csv(index=False,

@@ -8,9 +8,9 @@ Reads the study runs root (default study/runs; layout in ist/study.py) and write
   reports/study/table.md       Table 1's layout: alpha auto beside the paper, IST's differences, the alpha 0.5 arm, coverage
   reports/study/metrics.json   flat: <alpha>.<method>.<level>.{success_rate,ci_low,ci_high,mean_return,seeds,episodes}
   reports/study/figures/       return_<alpha>_<family>.png (Fig. 7), success_<alpha>_<family>.png,
-                               ist_<level>.{png,gif} (Fig. 8, where the policy, skills and key states exist;
-                               those drawn before are kept, not redrawn, with --no-frames or where the key
-                               states and skills differ from dvc.lock's)
+                               ist_<level>.{png,gif} (Fig. 8, where the policy exists, on the study's skills
+                               and key states' bound, study/inputs; those drawn before are kept, not redrawn,
+                               with --no-frames)
 Units not in the root yet are skipped, and table.md says which.
 
     python stages/study_tables.py [--root study/runs] [--out reports/study] [--params params.yaml] [--no-frames]
@@ -26,18 +26,12 @@ from pathlib import Path
 from ist import pipeline, study
 from ist.io import write_json, write_text
 from ist.params import FAMILIES, METHODS, load
-from ist.study.record import derived_inputs_changed
 
 
 def main(root: str | Path = "study/runs", out: str | Path = "reports/study", params_path: str | Path = "params.yaml",
-         frames: bool = True, n_boot: int = study.N_BOOT, skills_dir: str | Path = "data/skills",
-         collect_npz: str | Path = "data/collect/data.npz", inputs_changed: list[str] | None = None) -> None:
-    """``inputs_changed``: how the workspace's key states and skills differ from dvc.lock's (default: asked of
-    ``dvc status``, ist.study.record.derived_inputs_changed); where they do, Fig. 8 is not redrawn, since the
-    IST policies trained on the lock's skills."""
+         frames: bool = True, n_boot: int = study.N_BOOT, inputs_dir: str | Path = "study/inputs") -> None:
+    """``inputs_dir``: the skills and key states' bound the IST policies trained on (Fig. 8 draws them there)."""
     params = load(params_path)
-    if frames and inputs_changed is None:
-        inputs_changed = derived_inputs_changed()
     out = Path(out)
     levels = study.study_levels(params)
     expected = study.units(params)
@@ -69,13 +63,12 @@ def main(root: str | Path = "study/runs", out: str | Path = "reports/study", par
                 ret_png, succ_png = study.figure_files(alpha, fam)
                 study.plot_curves(runs, fam_levels, fig / ret_png, kind="return", alpha=alpha)
                 study.plot_curves(runs, fam_levels, fig / succ_png, kind="success", alpha=alpha)
-        if frames and not inputs_changed:
-            notes = study.render_ist_frames(runs, params, fig, skills_dir=skills_dir, collect_npz=collect_npz)
+        if frames:
+            notes = study.render_ist_frames(runs, params, fig, inputs_dir=inputs_dir)
         else:  # the frames drawn before stay: the figures directory is swapped in whole
             kept = [shutil.copy2(f, fig) for f in sorted((out / "figures").glob("ist_*"))
                     if f.suffix in (".png", ".gif")]
-            why = "--no-frames" if not frames else f"the skills' inputs differ from dvc.lock's: {inputs_changed[0]}"
-            notes = [f"frames: not redrawn ({why}); {len(kept)} files drawn before kept"]
+            notes = [f"frames: not redrawn (--no-frames); {len(kept)} files drawn before kept"]
     present = len({(r.alpha, r.method, r.level, r.seed) for r in runs})
     print(f"study: {present} runs in {root}, {len(table)} table rows")
     for n in notes:

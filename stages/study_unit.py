@@ -2,7 +2,9 @@
 
 A unit trains exactly as `stages/transfer.py` would at params.yaml with the unit's transfer params
 in place (ist.study.plan.Unit.transfer_params: the family, the method, `study.seeds`,
-`study.episodes`, `study.threads`, the arm's alpha, one population of all its runs). A unit stopped
+`study.episodes`, `study.threads`, the arm's alpha, one population of all its runs), on the study's
+own skills and key states' bound (study/inputs, in git: ist.study.inputs) instead of the work tree's
+data/skills and data/collect, which `dvc repro` rebuilds differently on another CPU. A unit stopped
 part way resumes from its checkpoint (data/.checkpoints) when rerun in the same work tree; runs
 already written below the unit's directory are kept (a population's levels are written together).
 
@@ -11,7 +13,7 @@ summary.json} (each summary with the unit's record: commit, dtype, threads, CPU,
 its level) and, once every level is there, the unit's summary.json (one row a run).
 
     python stages/study_unit.py auto-ist-hch [more units]   train units (refuses uncommitted training code, and
-                                                            skill inputs other than dvc.lock's)
+                                                            study inputs that are not their record's)
     python stages/study_unit.py --list                      every unit: levels done, time bound
     python stages/study_unit.py --declare                   write study/dvc.yaml: a frozen stage per finished unit
 """
@@ -28,14 +30,14 @@ import yaml
 from ist import executor, pipeline, runs
 from ist.io import read_json, write_json, write_text
 from ist.params import ParamError, level_name, load
-from ist.study import plan, record
+from ist.study import inputs, plan, record
 
 ROOT = Path("study/runs")
 DVC_YAML = Path("study/dvc.yaml")
 # what a unit's results depend on (study/dvc.yaml deps; paths from the project root)
 UNIT_DEPS = ["stages/study_unit.py", "ist/runs.py", "ist/transfer.py", "ist/executor.py", "ist/sac", "ist/envs.py",
              "ist/source.py", "ist/gl.py", "ist/rollout.py", "ist/distill.py", "ist/diayn.py", "ist/params.py",
-             "ist/study/plan.py", "ist/study/record.py", "data/diayn", "data/skills", "data/collect"]
+             "ist/study/plan.py", "ist/study/record.py", "ist/study/inputs.py", "data/diayn", str(inputs.DIR)]
 UNIT_PARAMS = ["seed", "device", "compile", "transfer", "envs", "study"]
 
 
@@ -44,12 +46,17 @@ def level_done(unit_dir: Path, unit: plan.Unit, level: str) -> bool:
     return all((unit_dir / level / f"seed{s}" / "summary.json").exists() for s in unit.seeds)
 
 
-def train_unit(params: dict, unit: plan.Unit, root: Path = ROOT, log=print) -> Path:
-    """Train the levels of ``unit`` not yet below ``root``, write them, then the unit's summary.json."""
+def train_unit(params: dict, unit: plan.Unit, root: Path = ROOT, log=print,
+               inputs_dir: Path | None = inputs.DIR) -> Path:
+    """Train the levels of ``unit`` not yet below ``root``, write them, then the unit's summary.json.
+
+    ``inputs_dir``: the skills and key states' bound it trains on (None: the work tree's data/skills
+    and data/collect, as the transfer stage reads them).
+    """
     up = plan.unit_params(params, unit)
     unit_dir = root / unit.path
     machine = record.machine_record(up)
-    _, jobs = runs.method_jobs(unit.method, up, stage="transfer")
+    _, jobs = runs.method_jobs(unit.method, up, stage="transfer", inputs_dir=inputs_dir)
     for job in jobs:  # one shard (Unit.transfer_params), or a level each where transfer.shards says so
         levels = sorted({level_name(family, geometry) for family, geometry, _ in job.runs})
         if all(level_done(unit_dir, unit, lv) for lv in levels):
@@ -112,7 +119,7 @@ def study_dvc_yaml(params: dict, root: Path = ROOT) -> str:
     stages["tables"] = {
         "wdir": "..", "cmd": "python stages/study_tables.py",
         "deps": ["stages/study_tables.py", "ist/study", "ist/report.py", "ist/render.py",
-                 *[f"{root}/{u.path}" for u in done], *partial, "data/skills", "data/collect"],
+                 *[f"{root}/{u.path}" for u in done], *partial, str(inputs.DIR)],
         "params": ["study", "envs", "transfer.max_steps", "transfer.eval_episodes", "transfer.input_clip",
                    "transfer.skill_obs"],
         "outs": [{f"reports/study/{f}": {"cache": False}} for f in ("table.csv", "differences.csv", "table.md",
@@ -122,7 +129,7 @@ def study_dvc_yaml(params: dict, root: Path = ROOT) -> str:
     stages["skills_alone"] = {
         "wdir": "..", "cmd": "python stages/study_skills.py",
         "deps": ["stages/study_skills.py", "ist/study/skills_alone.py", "ist/transfer.py", "ist/envs.py",
-                 "ist/source.py", "ist/distill.py", "ist/diayn.py", "data/diayn", "data/skills", "data/collect"],
+                 "ist/source.py", "ist/distill.py", "ist/diayn.py", "data/diayn", str(inputs.DIR)],
         "params": ["envs", "transfer.max_steps", "transfer.input_clip", "transfer.skill_obs"],
         "outs": [{"reports/study/skills_alone.csv": {"cache": False}}, {"reports/study/skills_alone.md": {"cache": False}}]}
     head = ("# The study (README, 'The study'): one frozen stage per finished unit, its runs in git; written by\n"
@@ -148,13 +155,11 @@ def main(names: list[str], list_units: bool = False, declare: bool = False, allo
         raise ParamError(f"the training code differs from the commit a unit would record ({', '.join(dirty[:5])}"
                          f"{' ...' if len(dirty) > 5 else ''}): commit it first")
     skill_units = [u.name for u in todo if u.method != "sac"]  # sac reads neither key states nor skills
-    changed = record.derived_inputs_changed() if skill_units and not allow_uncommitted else []
-    if changed:
-        raise ParamError(f"{', '.join(skill_units)}: the skills' inputs differ from what dvc.lock records "
-                         f"({'; '.join(changed[:3])}{' ...' if len(changed) > 3 else ''}), and every level of the "
-                         "study trained on the lock's; rebuild them with `dvc repro -s collect_states_actions`, "
-                         "`-s pca_fastica`, `-s distill_skills` on a CPU that reproduces dvc.lock (an Intel Xeon "
-                         "with AMX does), or train the sac units, which read neither")
+    bad = inputs.problems() if skill_units else []
+    if bad:
+        raise ParamError(f"{', '.join(skill_units)}: the study's inputs are not what {inputs.DIR}/{inputs.RECORD} "
+                         f"records ({'; '.join(bad)}); every skill level trained on them: "
+                         f"`git checkout -- {inputs.DIR}` restores them")
     for unit in todo:
         train_unit(params, unit)
 

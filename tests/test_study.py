@@ -16,6 +16,7 @@ from ist.io import read_json, write_json, write_tsv
 from ist.params import ParamError, level_name, load
 from ist.runs import plan as run_plan
 from ist.study import plan
+from ist.study.inputs import write as write_inputs
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -381,16 +382,19 @@ def test_fig8_frames_of_a_tiny_ist_policy(tmp_path, params):
     torch.manual_seed(0)
     (tmp_path / "skills").mkdir()
     save_skill_net(tmp_path / "skills" / "skills.pt", SkillNet(17, 3, 6, [16]))
-    save_npz(tmp_path / "data.npz", states=np.random.default_rng(0).normal(0, 0.2, (200, 17)))
+    (tmp_path / "collect").mkdir()
+    save_npz(tmp_path / "collect" / "data.npz", states=np.random.default_rng(0).normal(0, 0.2, (200, 17)))
+    write_inputs(tmp_path / "inputs", skills_dir=tmp_path / "skills", collect_dir=tmp_path / "collect")
     run, = study.load_runs(tmp_path / "runs")
     agent = SAC(21, 4, SACConfig(hidden_sizes=(16,), buffer_size=1, compile=False, device="cpu"))  # IST: 17 + 4, |Z^| + 1
     transfer.save_policy(run.path / "policy.pt", agent, "ist", "hch", HCH[2], 20)
-    notes = study.render_ist_frames([run], params, tmp_path / "fig", skills_dir=tmp_path / "skills",
-                                    collect_npz=tmp_path / "data.npz")
+    notes = study.render_ist_frames([run], params, tmp_path / "fig", inputs_dir=tmp_path / "inputs")
     assert notes[0] == "hch_d3.2_h0.35: ist_hch_d3.2_h0.35.png, ist_hch_d3.2_h0.35.gif (seed 0)"
     assert (tmp_path / "fig" / "ist_hch_d3.2_h0.35.png").stat().st_size > 0
     assert (tmp_path / "fig" / "ist_hch_d3.2_h0.35.gif").stat().st_size > 0
-    assert "skills" in study.render_ist_frames([run], params, tmp_path / "fig2", skills_dir=tmp_path / "none")[0]
+    (tmp_path / "inputs" / "skills.pt").write_bytes(b"other skills")
+    assert study.render_ist_frames([run], params, tmp_path / "fig2", inputs_dir=tmp_path / "inputs")[0] == (
+        f"hch_d3.2_h0.35: skipped, {tmp_path / 'inputs' / 'skills.pt'} differs from inputs.json's md5")
 
 
 # ------------------------------------------------------------------------------------------ the stage
@@ -423,8 +427,8 @@ def test_stage_end_to_end(tmp_path):
     assert not list((out).glob(".*"))  # no temporary files left
 
 
-def test_the_stage_keeps_fig8_where_the_skills_differ_from_the_lock(tmp_path, capsys):
-    """IST policies trained on dvc.lock's skills: frames drawn with other skills would misshow them, so they stay."""
+def test_the_stage_keeps_fig8_with_no_frames(tmp_path, capsys):
+    """--no-frames: the frames drawn before stay (the figures directory is swapped in whole); the curves are redrawn."""
     import importlib.util
 
     spec = importlib.util.spec_from_file_location("_study_tables", ROOT / "stages" / "study_tables.py")
@@ -436,15 +440,11 @@ def test_the_stage_keeps_fig8_where_the_skills_differ_from_the_lock(tmp_path, ca
     (figs / "ist_hch_d3.2_h0.35.gif").write_bytes(b"drawn with the lock's skills")
     (figs / "return_auto_hch.png").write_bytes(b"old curve")
     args = dict(root=tmp_path / "runs", out=tmp_path / "out", params_path=ROOT / "params.yaml", n_boot=200)
-    stage.main(**args, inputs_changed=["distill_skills: data/skills (modified)"])
+    stage.main(**args, frames=False)
     assert (figs / "ist_hch_d3.2_h0.35.gif").read_bytes() == b"drawn with the lock's skills"
     assert (figs / "return_auto_hch.png").read_bytes() != b"old curve"  # the curves are redrawn
     out = capsys.readouterr().out
-    assert "frames: not redrawn (the skills' inputs differ from dvc.lock's: distill_skills: data/skills " in out
-    assert "1 files drawn before kept" in out
-    stage.main(**args, frames=False)  # --no-frames keeps them too
-    assert (figs / "ist_hch_d3.2_h0.35.gif").read_bytes() == b"drawn with the lock's skills"
-    assert "not redrawn (--no-frames)" in capsys.readouterr().out
+    assert "frames: not redrawn (--no-frames); 1 files drawn before kept" in out
 
 
 def test_skills_alone_holds_each_skill_for_the_whole_episode(tmp_path, params):
@@ -463,15 +463,16 @@ def test_skills_alone_holds_each_skill_for_the_whole_episode(tmp_path, params):
     (tmp_path / "skills").mkdir()
     save_skill_net(tmp_path / "skills" / "skills.pt", SkillNet(17, 3, 6, [16]))
     save_tiny_diayn(tmp_path / "diayn", n_skills=6)
-    save_npz(tmp_path / "data.npz", states=np.random.default_rng(0).normal(0, 0.2, (200, 17)))
+    (tmp_path / "collect").mkdir()
+    save_npz(tmp_path / "collect" / "data.npz", states=np.random.default_rng(0).normal(0, 0.2, (200, 17)))
+    write_inputs(tmp_path / "inputs", skills_dir=tmp_path / "skills", collect_dir=tmp_path / "collect")
     p = copy.deepcopy(params)
     p["transfer"]["max_steps"] = {"ist": 15, "pst": 15, "pss": 15, "sac": 15}
-    rows = sa.skills_alone(p, skills_dir=tmp_path / "skills", diayn_dir=tmp_path / "diayn",
-                           collect_npz=tmp_path / "data.npz", episodes=2)
+    rows = sa.skills_alone(p, inputs_dir=tmp_path / "inputs", diayn_dir=tmp_path / "diayn", episodes=2)
     assert len(rows) == (6 + 3) * 9 and set(rows[0]) == set(sa.COLUMNS) | {"geometry"}
     # the independent skill 2 on HCU h=0.3 at its mean, stepped by hand: the same final torso x
     row = next(r for r in rows if r["skills"] == "independent" and r["skill"] == 2 and r["level"] == "hcu_h0.3")
-    inputs = transfer.source_state_bound(tmp_path / "data.npz", p["transfer"]["input_clip"])
+    inputs = transfer.source_state_bound(tmp_path / "collect" / "data.npz", p["transfer"]["input_clip"])
     skills = transfer.load_skills("ist", inputs=inputs, skills_dir=tmp_path / "skills")
     env = envs.make("hcu", max_steps=15, h=0.3)
     obs, _ = env.reset(seed=0)

@@ -1,4 +1,4 @@
-"""stages/study_rebuilt.py: study levels on skills rebuilt by another CPU, beside the study's cells."""
+"""stages/study_rebuilt.py: study levels on skills built by another CPU, beside the study's cells."""
 
 import hashlib
 import importlib.util
@@ -12,7 +12,7 @@ from ist.params import ParamError
 from ist.study.bootstrap import bootstrap_difference_ci
 from ist.study.load import load_runs
 from ist.study.tables import verdict
-from tiny_project import link_project, lock_derived_inputs
+from tiny_project import link_project
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -51,10 +51,10 @@ def test_the_comparison_is_each_rebuilt_cell_minus_the_studys_with_the_studys_bo
     assert ranks[["level", "versus"]].values.tolist() == [["hch_d2.2_h0.3", "pst"], ["hch_d2.2_h0.3", "pss"]]
     assert (ranks.difference[0], ranks.difference_study[0]) == pytest.approx((0.5, 1.75 / 3))
     assert ranks.ci_low[0] < 0.5 < ranks.ci_high[0] and ranks.ci_low_study[0] < 1.75 / 3 < ranks.ci_high_study[0]
-    md = stage.comparison_markdown(df, {"cpu": "AMD EPYC", "torch_cpu_capability": "AVX2",
-                                        "dvc_status": ["distill_skills: data/skills (modified)"]}, ranks)
+    md = stage.comparison_markdown(df, {"cpu": "Intel Xeon", "torch_cpu_capability": "AVX512",
+                                        "source": {"data/skills": "a.dir", "data/collect": "b.dir"}}, ranks)
     assert "| IST | hch_d2.2_h0.3 | 50.0 [" in md and f"| {100 * (0.5 - 1.75 / 3):+.1f} [".replace("-", "−") in md
-    assert "AMD EPYC (torch CPU capability AVX2)" in md and "| hch_d2.2_h0.3 | PST | +50.0 [" in md
+    assert "Intel Xeon (torch CPU capability AVX512), data/skills a.dir, data/collect b.dir" in md and "| hch_d2.2_h0.3 | PST | +50.0 [" in md
     verdicts = [verdict(r.ci_low, r.ci_high, above="rebuilt higher", below="rebuilt lower") for r in df.itertuples()]
     verdicts += [verdict(lo, hi) for r in ranks.itertuples() for lo, hi in ((r.ci_low, r.ci_high),
                                                                            (r.ci_low_study, r.ci_high_study))]
@@ -62,16 +62,17 @@ def test_the_comparison_is_each_rebuilt_cell_minus_the_studys_with_the_studys_bo
         "IST leads") > 0  # the study: IST (0.5, 1.0, 0.25) above PST (0, 0, 0)
 
 
-def test_train_refuses_the_locks_inputs_and_trains_one_level_below_its_own_root_on_rebuilt_ones(tmp_path, monkeypatch):
-    tmp = link_project(tmp_path / "proj")
+def test_train_refuses_the_studys_build_and_trains_one_level_below_its_own_root_on_another(tmp_path, monkeypatch):
+    tmp = link_project(tmp_path / "proj")  # its study/inputs written from its data/: the study's build
     (tmp / "params.yaml").write_bytes((ROOT / "params.yaml").read_bytes())
     monkeypatch.chdir(tmp)
-    lock_derived_inputs(tmp)
     stage = _load("_study_rebuilt2")
     trained = []
-    monkeypatch.setattr(stage.study_unit, "train_unit", lambda params, unit, root: trained.append((unit, root)))
+    monkeypatch.setattr(stage.study_unit, "train_unit",
+                        lambda params, unit, root, inputs_dir: trained.append((unit, root, inputs_dir)))
     out = tmp / "rebuilt"
-    with pytest.raises(ParamError, match=r"the skills' inputs are dvc\.lock's: train the study's unit instead"):
+    with pytest.raises(ParamError, match=r"the work tree's skills are the build study/inputs was written from: "
+                                         r"train the study's unit instead"):
         stage.train("ist", "hch_d2.2_h0.3", out)
     skills = tmp / "data" / "skills" / "skills.pt"
     skills.write_bytes(b"distilled on another CPU")
@@ -82,15 +83,15 @@ def test_train_refuses_the_locks_inputs_and_trains_one_level_below_its_own_root_
         stage.train("sac", "hch_d2.2_h0.3", out)
     assert trained == [] and not out.exists()  # refused before anything was written
     stage.train("pss", "hch_d3.2_h0.3", out)
-    (unit, root), = trained
+    (unit, root, inputs_dir), = trained
     assert (unit.name, [lv.name for lv in unit.levels], unit.shards, unit.seeds) == \
         ("auto-pss-hch", ["hch_d3.2_h0.3"], 1, (0, 1, 2))
-    assert root == out / "runs"
+    assert root == out / "runs" and inputs_dir is None  # the work tree's data/, not the study's inputs
     rec = yaml.safe_load((out / "inputs.json").read_text())
-    assert rec["md5"]["data/skills/skills.pt"] == hashlib.md5(b"distilled on another CPU").hexdigest()
-    assert rec["md5"]["data/collect/data.npz"] == hashlib.md5((tmp / "data/collect/data.npz").read_bytes()).hexdigest()
-    assert rec["lock_md5"]["data/skills"].endswith(".dir") and rec["dvc_status"] == [
-        "distill_skills: data/skills (modified)"]
+    entry = '[{"md5": "%s", "relpath": "skills.pt"}]' % hashlib.md5(b"distilled on another CPU").hexdigest()
+    assert rec["source"]["data/skills"] == hashlib.md5(entry.encode()).hexdigest() + ".dir"  # as dvc.lock writes it
+    assert rec["source"]["data/collect"] == yaml.safe_load((tmp / "study/inputs/inputs.json").read_text())[
+        "source"]["data/collect"] and rec["cpu"]
     stage.train("ist", "hch_d2.2_h0.3", out, alpha=0.5)  # the temperature arm's unit, its one level
     assert (trained[-1][0].name, trained[-1][0].alpha, [lv.name for lv in trained[-1][0].levels]) == \
         ("0.5-ist-hch", "0.5", ["hch_d2.2_h0.3"])
@@ -121,7 +122,7 @@ def test_the_arm_is_each_method_at_its_fixed_alpha_minus_itself_at_auto_within_e
     assert r.difference_study != r.difference_study  # NaN: the study has no IST at 0.5
     assert stage.comparison(load_runs(rebuilt), load_runs(study)).level.tolist() == ["hch_d2.2_h0.3"]  # the arm has no study cell
     md = stage.comparison_markdown(stage.comparison(load_runs(rebuilt), load_runs(study)), {"cpu": "AMD EPYC", "torch_cpu_capability": "AVX2",
-                                                                     "dvc_status": []}, None, temps)
+                                                                     "source": {"data/skills": "a.dir", "data/collect": "b.dir"}}, None, temps)
     cell = f"{100 * (1.0 - 1.75 / 3):+.1f} [".replace("-", "−")
     assert f"| hch_d2.2_h0.3 | IST | {cell}" in md and md.rstrip().endswith("| not run |")
     assert "Method: 0.5 − auto" in md

@@ -15,7 +15,7 @@ import yaml
 
 from ist import executor
 from ist.params import ParamError
-from tiny_project import link_project, lock_derived_inputs
+from tiny_project import link_project
 
 ROOT = Path(__file__).resolve().parents[1]
 PARAMS = yaml.safe_load((ROOT / "params.yaml").read_text())
@@ -175,7 +175,8 @@ def test_declare_writes_a_frozen_stage_per_complete_unit(unit_run, monkeypatch):
     unit = spec["auto-pst-hch"]
     assert unit["frozen"] is True and unit["wdir"] == ".." and unit["cmd"] == "python stages/study_unit.py auto-pst-hch"
     assert unit["outs"] == [{"study/runs/alpha-auto/pst/hch": {"cache": False, "persist": True}}]
-    assert {"ist/transfer.py", "ist/sac", "data/skills", "stages/study_unit.py"} <= set(unit["deps"])
+    assert {"ist/transfer.py", "ist/sac", "study/inputs", "stages/study_unit.py"} <= set(unit["deps"])
+    assert "data/skills" not in unit["deps"] and "data/collect" not in unit["deps"]  # rebuilt per CPU: not read
     assert "study" in unit["params"] and "transfer" in unit["params"]
     assert "study/runs/alpha-auto/pst/hch" in spec["tables"]["deps"] and "frozen" not in spec["tables"]
     lines = stage.unit_status(stage.load())
@@ -200,26 +201,33 @@ def test_bad_unit_names_and_uncommitted_code_are_refused_before_training(tmp_pat
         stage.main(["auto-sac-hch"])
 
 
-def test_a_skill_unit_refuses_key_states_or_skills_other_than_the_locks(tmp_path, monkeypatch):
-    """Derived inputs rebuilt on another CPU differ from dvc.lock's: IST/PST/PSS units refuse them, sac does not."""
+def test_a_skill_unit_trains_on_the_studys_inputs_and_refuses_them_changed(tmp_path, monkeypatch):
+    """Units read study/inputs, not data/: a rebuilt data/skills changes nothing; a changed study input is refused."""
     tmp = _project(tmp_path / "proj", monkeypatch)
     stage = _load("_study_unit4", ROOT / "stages" / "study_unit.py")
-    lock_derived_inputs(tmp)
     trained = []
     monkeypatch.setattr(stage, "train_unit", lambda params, unit: trained.append(unit.name))
-    from ist.study import record
+    (tmp / "data" / "skills" / "skills.pt").write_bytes(b"distilled on another CPU")  # data/: not what a unit reads
+    stage.main(["auto-ist-hch"])
+    from ist.runs import method_jobs
+    from ist.study import plan
 
-    assert record.derived_inputs_changed(tmp) == []
-    stage.main(["auto-ist-hch"])  # the lock's inputs: it trains
-    (tmp / "data" / "skills" / "skills.pt").write_bytes(b"distilled on another CPU")
-    assert record.derived_inputs_changed(tmp) == ["distill_skills: data/skills (modified)"]
-    with pytest.raises(ParamError, match=r"^auto-pss-hca, auto-ist-hcu: the skills' inputs differ from what dvc\.lock "
-                                         r"records \(distill_skills: data/skills \(modified\)\)"):
+    up = plan.unit_params(stage.load(), plan.find_unit(stage.load(), "auto-ist-hch"))
+    _, (job,) = method_jobs("ist", up, inputs_dir=tmp / "study" / "inputs")
+    assert job.dirs == {"skills_dir": str(tmp / "study" / "inputs")}
+    from ist import transfer
+
+    want = transfer.source_state_bound(tmp / "data" / "collect" / "data.npz", up["transfer"]["input_clip"])
+    assert (job.kwargs["inputs"].mean.tobytes(), job.kwargs["inputs"].std.tobytes()) == (
+        want.mean.tobytes(), want.std.tobytes())  # the stored bound is the key states', bit for bit
+    (tmp / "study" / "inputs" / "key_states_bound.json").write_text('{"mean": [0], "std": [1], "n_states": 1}')
+    with pytest.raises(ParamError, match=r"^auto-pss-hca, auto-ist-hcu: the study's inputs are not what "
+                                         r"study/inputs/inputs\.json records \(study/inputs/key_states_bound\.json "
+                                         r"differs from inputs\.json's md5\); .*`git checkout -- study/inputs`"):
         stage.main(["auto-pss-hca", "auto-sac-hca", "auto-ist-hcu"])
     assert trained == ["auto-ist-hch"]  # refused before any unit trained
     stage.main(["auto-sac-hca"])  # sac reads neither the key states nor the skills
     assert trained == ["auto-ist-hch", "auto-sac-hca"]
-    assert (tmp / "data" / "skills" / "skills.pt").read_bytes() == b"distilled on another CPU"  # nothing rebuilt
 
 
 def test_a_declared_unit_is_frozen_and_up_to_date_in_dvc(unit_run, monkeypatch):
@@ -238,7 +246,6 @@ def test_a_declared_unit_is_frozen_and_up_to_date_in_dvc(unit_run, monkeypatch):
     run("git", "init", "-q")
     run("dvc", "init", "-q")
     stage.main([], declare=True)
-    (tmp / "data" / "skills").mkdir(exist_ok=True)  # a dep of the unit (IST's skills), here an empty directory
     run("dvc", "commit", "-f", "study/dvc.yaml:auto-pst-hch")
     lock = yaml.safe_load((tmp / "study" / "dvc.lock").read_text())["stages"]["auto-pst-hch"]
     assert lock["params"]["params.yaml"]["study"] == STUDY  # the root params.yaml (wdir: ..)

@@ -1,4 +1,5 @@
-"""A tiny project for the stage tests: ist and stages linked, dvc.yaml copied, a random DIAYN policy, key states."""
+"""A tiny project for the stage tests: ist and stages linked, dvc.yaml copied, a random DIAYN policy, key states,
+and the study's inputs written from them."""
 
 from pathlib import Path
 
@@ -31,30 +32,14 @@ def link_project(tmp: Path) -> Path:
     save_tiny_diayn(tmp / "data" / "diayn")
     (tmp / "data" / "collect").mkdir(parents=True)
     np.savez(tmp / "data" / "collect" / "data.npz", states=np.random.default_rng(0).normal(0, 0.3, (64, 17)))
+    (tmp / "data" / "skills").mkdir()
+    (tmp / "data" / "skills" / "skills.pt").write_bytes(b"skills")  # a stand-in: the tests that train IST write real ones
+    write_study_inputs(tmp)
     return tmp
 
 
-def lock_derived_inputs(tmp: Path) -> None:
-    """Make ``tmp`` a git + DVC project whose dvc.lock records the three skill stages over stand-in outputs.
+def write_study_inputs(tmp: Path) -> dict:
+    """``tmp/study/inputs`` (ist.study.inputs) written from ``tmp``'s data/skills and data/collect; its record."""
+    from ist.study import inputs
 
-    ``data/collect`` (the key states above), ``data/ica/ica.npz`` and ``data/skills/skills.pt`` (a few
-    bytes each) are committed as the lock's outputs, so ``dvc status`` of those stages is clean until
-    a test rewrites one of them (a rebuild on another CPU).
-    """
-    import os
-    import subprocess
-
-    import yaml
-
-    env = {**os.environ, "DVC_NO_ANALYTICS": "1"}
-    (tmp / "dvc.yaml").write_text(yaml.safe_dump({"stages": {
-        "collect_states_actions": {"cmd": "true", "outs": ["data/collect"]},
-        "pca_fastica": {"cmd": "true", "deps": ["data/collect"], "outs": ["data/ica"]},
-        "distill_skills": {"cmd": "true", "deps": ["data/collect", "data/ica"], "outs": ["data/skills"]}}}))
-    for d, name in (("ica", "ica.npz"), ("skills", "skills.pt")):
-        (tmp / "data" / d).mkdir(exist_ok=True)
-        (tmp / "data" / d / name).write_bytes(d.encode())
-    for cmd in (["git", "init", "-q"], ["dvc", "init", "-q"], ["dvc", "commit", "-f", "-q"], ["git", "add", "-A"],
-                ["git", "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-q", "-m", "tiny"]):
-        out = subprocess.run(cmd, cwd=tmp, env=env, capture_output=True, text=True, timeout=120)
-        assert out.returncode == 0, out.stdout + out.stderr
+    return inputs.write(tmp / inputs.DIR, skills_dir=tmp / "data" / "skills", collect_dir=tmp / "data" / "collect")

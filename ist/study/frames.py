@@ -11,14 +11,14 @@ from ist.study.plan import episode_cap, format_alpha, study_levels
 
 
 def render_ist_frames(runs: Sequence[Run], params: Mapping[str, Any], out_dir: str | Path, *,
-                      skills_dir: str | Path = "data/skills", collect_npz: str | Path = "data/collect/data.npz",
+                      inputs_dir: str | Path = "study/inputs",
                       alpha: str = "auto", which: str = "last", n_frames: int = 6) -> list[str]:
     """Fig. 8: frames of the final IST policy on each family (``ist_<level>.png`` strip and ``.gif``).
 
     For each family, the IST run of the lowest seed at ``alpha`` on its hardest level
     (``which="last"``, the family's last level) or on every level (``"all"``), rendered as
     ``stages/tables.py`` does (deterministic policy, skills sampled). Needs the run's
-    ``policy.pt``, the distilled skills (``skills_dir``) and the key states (``collect_npz``);
+    ``policy.pt`` and the study's skills and key states' bound (``inputs_dir``: ist.study.inputs);
     whatever is missing is skipped. Returns one line a level: what was written, or why not.
     """
     if which not in ("last", "all"):
@@ -42,24 +42,25 @@ def render_ist_frames(runs: Sequence[Run], params: Mapping[str, Any], out_dir: s
                 notes[lv.name] = f"{lv.name}: skipped, {policy} is missing"
             else:
                 todo.append((rs[0], policy))
-    if todo and not (Path(skills_dir, "skills.pt").exists() and Path(collect_npz).exists()):
+    from ist.study import inputs as study_inputs
+
+    if todo and study_inputs.problems(inputs_dir):
         for r, _ in todo:
-            notes[r.level] = (f"{r.level}: skipped, the skills ({skills_dir}/skills.pt) or key states ({collect_npz}) "
-                              "are missing")
+            notes[r.level] = f"{r.level}: skipped, {'; '.join(study_inputs.problems(inputs_dir))}"
         todo = []
     if todo:
         from ist import transfer
         from ist.render import render_frames, save_gif, save_strip
 
         tp = params["transfer"]
-        inputs = transfer.source_state_bound(collect_npz, tp["input_clip"])
+        inputs = study_inputs.bound(inputs_dir, tp["input_clip"])
         out_dir = Path(out_dir)
         for r, policy in todo:
             agent, _ = transfer.load_policy(policy)
             cap = r.max_steps or episode_cap(tp, "ist")
             # the policy as trained and evaluated: deterministic, its skills sampled (as stages/tables.py draws it)
             env = transfer.make_method_env("ist", r.family, dict(r.geometry), cap, inputs=inputs,
-                                           skills_dir=skills_dir, skill_obs=tp["skill_obs"],
+                                           skills_dir=inputs_dir, skill_obs=tp["skill_obs"],
                                            render_mode="rgb_array", width=320, height=240)
             frames = render_frames(env, policy=lambda o, a=agent: a.act(o, deterministic=True), steps=cap, every=4)
             save_gif(frames, out_dir / f"ist_{r.level}.gif", fps=5)

@@ -4,9 +4,9 @@ Units run on whatever machine the project has at the time (CPUs with and without
 fp32 results of one commit differ between them only by float rounding, and the record says which
 made each run. The derived inputs are another matter: ``dvc repro`` of collect_states_actions,
 pca_fastica and distill_skills on an AVX2-only AMD EPYC wrote other key states and other distilled
-skills than the lock's (distillation test NMSE 0.068 against 0.057; both Xeons, with AMX and without,
-reproduced the lock), since the rounding of a forward pass changes a rollout's path. So a skill method's unit trains only on the
-inputs dvc.lock records (:func:`derived_inputs_changed`), the ones every earlier level used.
+skills than the Xeons' (distillation test NMSE 0.068 against 0.057; both Xeons, with AMX and without,
+wrote dvc.lock's), since the rounding of a forward pass changes a rollout's path. So a skill method's
+unit trains on the study's own copy of one build, in git (:mod:`ist.study.inputs`), on any CPU.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from typing import Any
 
 #: What a unit's results are a function of, besides params.yaml: a unit refuses to start while any
 #: of these differs from the commit it would record (``git status``).
-TRAINING_PATH = ("ist", "stages/study_unit.py", "params.yaml", "data/diayn")
+TRAINING_PATH = ("ist", "stages/study_unit.py", "params.yaml", "data/diayn", "study/inputs")
 
 
 def git(*args: str, cwd: str | Path = ".", strip: bool = True) -> str | None:
@@ -58,28 +58,6 @@ def device_name(device: str) -> str:
     if device == "cpu" or not torch.cuda.is_available():
         return "cpu"
     return f"cuda: {torch.cuda.get_device_name(0)}"
-
-
-#: The stages whose outputs a skill method's unit reads (data/collect: the key states that bound the
-#: skills' inputs; data/skills: IST's distilled skills), checked against dvc.lock before it trains.
-DERIVED_INPUT_STAGES = ("collect_states_actions", "pca_fastica", "distill_skills")
-
-
-def derived_inputs_changed(cwd: str | Path = ".") -> list[str]:
-    """What ``dvc status`` says differs in :data:`DERIVED_INPUT_STAGES` (``"stage: path (change)"``); [] when
-    the workspace holds the outputs dvc.lock records, or there is no dvc.lock naming them (not a DVC project)."""
-    import yaml
-
-    lock = Path(cwd) / "dvc.lock"
-    if not lock.exists() or not set(DERIVED_INPUT_STAGES) <= set(yaml.safe_load(lock.read_text())["stages"]):
-        return []
-    from dvc.repo import Repo
-
-    with Repo(str(cwd)) as repo:
-        status = repo.status(targets=list(DERIVED_INPUT_STAGES))
-    return [f"{stage}: {path} ({change})" for stage, entries in status.items() for entry in entries
-            if isinstance(entry, dict) for kind in entry.values() if isinstance(kind, dict)
-            for path, change in kind.items()]
 
 
 def machine_record(params: dict[str, Any]) -> dict[str, Any]:

@@ -37,20 +37,22 @@ def _episode(env, skill: int, seed: int, deterministic: bool) -> tuple[bool, flo
             return success, xs[-1], max(xs)
 
 
-def skills_alone(params: Mapping[str, Any], *, skills_dir: str | Path = "data/skills",
-                 diayn_dir: str | Path = "data/diayn", collect_npz: str | Path = "data/collect/data.npz",
-                 episodes: int = 3, seed: int = 0) -> list[dict[str, Any]]:
-    """One row a (skill set, skill, level): columns :data:`COLUMNS` and the level's ``geometry``; x in metres."""
+def skills_alone(params: Mapping[str, Any], *, inputs_dir: str | Path = "study/inputs",
+                 diayn_dir: str | Path = "data/diayn", episodes: int = 3, seed: int = 0) -> list[dict[str, Any]]:
+    """One row a (skill set, skill, level): columns :data:`COLUMNS` and the level's ``geometry``; x in metres.
+
+    The skills are the study's (``inputs_dir``: its distilled skills and key states' bound, ist.study.inputs)."""
     from ist import envs, transfer
     from ist.params import level_name, target_levels
+    from ist.study.inputs import bound
 
     tp = params["transfer"]
-    inputs = transfer.source_state_bound(collect_npz, tp["input_clip"])
+    inputs = bound(inputs_dir, tp["input_clip"])
     cap = tp["max_steps"]["ist"] if isinstance(tp["max_steps"], Mapping) else tp["max_steps"]
     levels = target_levels({**params, "transfer": {**tp, "env": "all"}})
     rows = []
     for name, method in SKILL_SETS:
-        skills = transfer.load_skills(method, inputs=inputs, skills_dir=skills_dir, diayn_dir=diayn_dir)
+        skills = transfer.load_skills(method, inputs=inputs, skills_dir=inputs_dir, diayn_dir=diayn_dir)
         for family, geometry in levels:
             env = transfer.SkillActionWrapper(envs.make(family, max_steps=cap, **geometry), skills, "select",
                                               skill_obs=tp["skill_obs"])

@@ -1,0 +1,92 @@
+"""The study's inputs, in git: the distilled skills and the key states' bound every skill unit trains on.
+
+``dvc repro`` of collect_states_actions, pca_fastica and distill_skills writes other key states and
+other skills on another CPU (the AVX2-only AMD EPYC against the Xeons: docs/reproducibility.md), and
+the key states (415 MB) are too large for git. A unit reads only two things derived from them: IST's
+distilled network (``data/skills/skills.pt``, 324 kB) and the mean and std of the key states S~
+that bound every skill method's inputs (:class:`ist.transfer.InputBound`, 2 x 17 floats). This
+directory holds both, written once from one build, so that every unit trains on the same inputs on
+any CPU (the pipeline's own ``data/`` is left to ``dvc repro``)::
+
+    study/inputs/skills.pt               a copy of data/skills/skills.pt
+    study/inputs/key_states_bound.json   {"mean": [17], "std": [17], "n_states": N} (float64, exact as JSON)
+    study/inputs/inputs.json             what they are: each file's md5, and the build they were written
+                                         from (its DVC directory hashes, CPU, commit)
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import shutil
+from pathlib import Path
+from typing import Any
+
+from ist.io import read_json, write_json, write_text
+from ist.runs import STUDY_BOUND, STUDY_SKILLS
+
+DIR = Path("study/inputs")
+RECORD = "inputs.json"
+FILES = (STUDY_SKILLS, STUDY_BOUND)
+
+
+def md5(path: str | Path) -> str:
+    """The md5 of a file's bytes."""
+    h = hashlib.md5()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def dvc_dir_md5(directory: str | Path) -> str:
+    """The hash dvc.lock records for an output directory (``<md5>.dir``): the md5 of its file list's JSON."""
+    d = Path(directory)
+    entries = [{"md5": md5(f), "relpath": f.relative_to(d).as_posix()} for f in sorted(d.rglob("*")) if f.is_file()]
+    return hashlib.md5(json.dumps(sorted(entries, key=lambda e: e["relpath"]), sort_keys=True).encode()).hexdigest() \
+        + ".dir"
+
+
+def write(out: str | Path = DIR, *, skills_dir: str | Path = "data/skills", collect_dir: str | Path = "data/collect",
+          made_by: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Write the study's inputs from a build of the skills (``skills_dir``, ``collect_dir``); returns the record.
+
+    ``made_by``: what else the record says of the build (the CPU, the commit).
+    """
+    from ist import transfer
+
+    out, skills_dir, collect_dir = Path(out), Path(skills_dir), Path(collect_dir)
+    bound = transfer.state_bound_record(collect_dir / "data.npz")
+    out.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(skills_dir / STUDY_SKILLS, out / STUDY_SKILLS)
+    write_text(out / STUDY_BOUND, json.dumps(bound, indent=1) + "\n")
+    rec = {"md5": {f: md5(out / f) for f in FILES},
+           "source": {"data/skills": dvc_dir_md5(skills_dir), "data/collect": dvc_dir_md5(collect_dir)},
+           **(made_by or {})}
+    write_json(out / RECORD, rec)
+    return rec
+
+
+def problems(inputs_dir: str | Path = DIR) -> list[str]:
+    """What is wrong with the study's inputs: a file missing, or one whose md5 is not its record's; [] when sound."""
+    d = Path(inputs_dir)
+    if not (d / RECORD).exists():
+        return [f"{d / RECORD} is missing"]
+    want = read_json(d / RECORD)["md5"]
+    out = [f"{d / f} is missing" for f in FILES if not (d / f).exists()]
+    return out + [f"{d / f} differs from {RECORD}'s md5" for f in FILES if (d / f).exists() and md5(d / f) != want[f]]
+
+
+def matches_source(inputs_dir: str | Path = DIR, skills_dir: str | Path = "data/skills",
+                   collect_dir: str | Path = "data/collect") -> bool:
+    """Whether the work tree's derived inputs are the build the study's inputs were written from."""
+    source = read_json(Path(inputs_dir) / RECORD)["source"]
+    return all(Path(p).exists() and dvc_dir_md5(p) == source[k]
+               for k, p in (("data/skills", skills_dir), ("data/collect", collect_dir)))
+
+
+def bound(inputs_dir: str | Path, clip: float):
+    """The :class:`ist.transfer.InputBound` of the study's key states' bound, clipped at ``clip`` (transfer.input_clip)."""
+    from ist import transfer
+
+    return transfer.stored_state_bound(read_json(Path(inputs_dir) / STUDY_BOUND), clip)
