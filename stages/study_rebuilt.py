@@ -127,26 +127,26 @@ def _beside(r, above: str = "IST leads", below: str = "IST trails") -> list[str]
 
 def comparison_markdown(df: pd.DataFrame, build: dict, ranks: pd.DataFrame | None = None,
                         temps: pd.DataFrame | None = None) -> str:
-    lines = ["# Skills rebuilt on another CPU, beside the study's\n",
+    lines = ["# Skills built on another CPU, beside the study's\n",
              f"Success rate (%) within the training episodes, 95 % interval from the study's two-level bootstrap; "
              f"skills built on {build['cpu']} (torch CPU capability {build['torch_cpu_capability']}), "
              f"data/skills {build['source']['data/skills']}, data/collect {build['source']['data/collect']}. "
              "Not part of Table 1.\n",
-             "| Method | Level | Rebuilt skills | The study's | Rebuilt − study |", "|---|---|---|---|---|"]
+             "| Method | Level | Other build | The study's | Other − study |", "|---|---|---|---|---|"]
     for r in df.itertuples():
         diff = difference_text(r.difference, r.ci_low, r.ci_high).replace("-", "−")
         lines.append(f"| {r.method.upper()} | {r.level} | {cell_text(r.rebuilt, r.rebuilt_low, r.rebuilt_high)} | "
                      f"{cell_text(r.study, r.study_low, r.study_high)} | "
-                     f"{diff}: {verdict(r.ci_low, r.ci_high, above='rebuilt higher', below='rebuilt lower')} |")
+                     f"{diff}: {verdict(r.ci_low, r.ci_high, above='other build higher', below='other build lower')} |")
     if ranks is not None and len(ranks):
         lines += ["", "IST against each method, within each set of runs (the study's differences.csv and its verdicts):",
-                  "", "| Level | IST − | Rebuilt skills | The study's |", "|---|---|---|---|"]
+                  "", "| Level | IST − | Other build | The study's |", "|---|---|---|---|"]
         lines += [f"| {r.level} | {r.versus.upper()} | " + " | ".join(_beside(r)) + " |" for r in ranks.itertuples()]
     if temps is not None and len(temps):
         arm = temps.alpha.iloc[0]
         lines += ["", f"Each method at the temperature arm's fixed alpha {arm} against itself at auto, within each set "
                   "of runs (the study's temperature.csv):", "",
-                  f"| Level | Method: {arm} − auto | Rebuilt skills | The study's |", "|---|---|---|---|"]
+                  f"| Level | Method: {arm} − auto | Other build | The study's |", "|---|---|---|---|"]
         lines += [f"| {r.level} | {r.method.upper()} | " + " | ".join(_beside(r, f"{arm} higher", f"{arm} lower"))
                   + " |" for r in temps.itertuples()]
     return "\n".join(lines) + "\n"

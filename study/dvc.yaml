@@ -20,9 +20,9 @@ stages:
     - ist/params.py
     - ist/study/plan.py
     - ist/study/record.py
+    - ist/study/inputs.py
     - data/diayn
-    - data/skills
-    - data/collect
+    - study/inputs
     params: &id002
     - seed
     - device
@@ -65,16 +65,6 @@ stages:
         cache: false
         persist: true
     frozen: true
-  auto-ist-hca:
-    wdir: ..
-    cmd: python stages/study_unit.py auto-ist-hca
-    deps: *id001
-    params: *id002
-    outs:
-    - study/runs/alpha-auto/ist/hca:
-        cache: false
-        persist: true
-    frozen: true
   auto-sac-hca:
     wdir: ..
     cmd: python stages/study_unit.py auto-sac-hca
@@ -92,6 +82,16 @@ stages:
     params: *id002
     outs:
     - study/runs/alpha-auto/sac/hcu:
+        cache: false
+        persist: true
+    frozen: true
+  0.5-ist-hch:
+    wdir: ..
+    cmd: python stages/study_unit.py 0.5-ist-hch
+    deps: *id001
+    params: *id002
+    outs:
+    - study/runs/alpha-0.5/ist/hch:
         cache: false
         persist: true
     frozen: true
@@ -117,15 +117,12 @@ stages:
     - study/runs/alpha-auto/pst/hch
     - study/runs/alpha-auto/pss/hch
     - study/runs/alpha-auto/sac/hch
-    - study/runs/alpha-auto/ist/hca
     - study/runs/alpha-auto/sac/hca
     - study/runs/alpha-auto/sac/hcu
+    - study/runs/alpha-0.5/ist/hch
     - study/runs/alpha-0.5/sac/hch
-    - study/runs/alpha-auto/pst/hca/hca_u8
-    - study/runs/alpha-auto/pss/hca/hca_u8
-    - study/runs/alpha-auto/pss/hca/hca_u13.76
-    - data/skills
-    - data/collect
+    - study/runs/alpha-auto/ist/hca/hca_u8
+    - study/inputs
     params:
     - study
     - envs
@@ -162,8 +159,7 @@ stages:
     - ist/distill.py
     - ist/diayn.py
     - data/diayn
-    - data/skills
-    - data/collect
+    - study/inputs
     params:
     - envs
     - transfer.max_steps

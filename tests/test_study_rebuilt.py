@@ -55,7 +55,7 @@ def test_the_comparison_is_each_rebuilt_cell_minus_the_studys_with_the_studys_bo
                                         "source": {"data/skills": "a.dir", "data/collect": "b.dir"}}, ranks)
     assert "| IST | hch_d2.2_h0.3 | 50.0 [" in md and f"| {100 * (0.5 - 1.75 / 3):+.1f} [".replace("-", "−") in md
     assert "Intel Xeon (torch CPU capability AVX512), data/skills a.dir, data/collect b.dir" in md and "| hch_d2.2_h0.3 | PST | +50.0 [" in md
-    verdicts = [verdict(r.ci_low, r.ci_high, above="rebuilt higher", below="rebuilt lower") for r in df.itertuples()]
+    verdicts = [verdict(r.ci_low, r.ci_high, above="other build higher", below="other build lower") for r in df.itertuples()]
     verdicts += [verdict(lo, hi) for r in ranks.itertuples() for lo, hi in ((r.ci_low, r.ci_high),
                                                                            (r.ci_low_study, r.ci_high_study))]
     assert md.count("cannot tell") == verdicts.count("cannot tell") and md.count("IST leads") == verdicts.count(
