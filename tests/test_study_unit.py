@@ -250,6 +250,9 @@ def test_a_declared_unit_is_frozen_and_up_to_date_in_dvc(unit_run, monkeypatch):
     lock = yaml.safe_load((tmp / "study" / "dvc.lock").read_text())["stages"]["auto-pst-hch"]
     assert lock["params"]["params.yaml"]["study"] == STUDY  # the root params.yaml (wdir: ..)
     assert lock["outs"][0]["path"] == "study/runs/alpha-auto/pst/hch" and lock["outs"][0]["nfiles"] == 6 * 4 + 1
+    from ist.study.inputs import dvc_dir_md5  # how study_rebuilt keys a build: DVC's own directory hash
+
+    assert lock["outs"][0]["md5"] == dvc_dir_md5(tmp / "study" / "runs" / "alpha-auto" / "pst" / "hch")
     status = run("dvc", "status", "study/dvc.yaml:auto-pst-hch")
     assert "up to date" in status.lower() or status.strip() == "", status
     (tmp / "study" / "runs" / "alpha-auto" / "pst" / "hch" / LEVELS[0] / "seed0" / "eval.tsv").write_text("x\n")

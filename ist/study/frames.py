@@ -44,9 +44,10 @@ def render_ist_frames(runs: Sequence[Run], params: Mapping[str, Any], out_dir: s
                 todo.append((rs[0], policy))
     from ist.study import inputs as study_inputs
 
-    if todo and study_inputs.problems(inputs_dir):
+    bad = study_inputs.problems(inputs_dir) if todo else []
+    if bad:
         for r, _ in todo:
-            notes[r.level] = f"{r.level}: skipped, {'; '.join(study_inputs.problems(inputs_dir))}"
+            notes[r.level] = f"{r.level}: skipped, {'; '.join(bad)}"
         todo = []
     if todo:
         from ist import transfer

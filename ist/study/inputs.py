@@ -42,9 +42,9 @@ def md5(path: str | Path) -> str:
 def dvc_dir_md5(directory: str | Path) -> str:
     """The hash dvc.lock records for an output directory (``<md5>.dir``): the md5 of its file list's JSON."""
     d = Path(directory)
-    entries = [{"md5": md5(f), "relpath": f.relative_to(d).as_posix()} for f in sorted(d.rglob("*")) if f.is_file()]
-    return hashlib.md5(json.dumps(sorted(entries, key=lambda e: e["relpath"]), sort_keys=True).encode()).hexdigest() \
-        + ".dir"
+    entries = sorted(({"md5": md5(f), "relpath": f.relative_to(d).as_posix()} for f in d.rglob("*") if f.is_file()),
+                     key=lambda e: e["relpath"])
+    return hashlib.md5(json.dumps(entries, sort_keys=True).encode()).hexdigest() + ".dir"
 
 
 def write(out: str | Path = DIR, *, skills_dir: str | Path = "data/skills", collect_dir: str | Path = "data/collect",
