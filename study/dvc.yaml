@@ -122,6 +122,7 @@ stages:
     - study/runs/alpha-0.5/ist/hch
     - study/runs/alpha-0.5/sac/hch
     - study/runs/alpha-auto/ist/hca/hca_u8
+    - study/runs/alpha-auto/ist/hca/hca_u13.76
     - study/runs/alpha-auto/pst/hca/hca_u8
     - study/runs/alpha-auto/pss/hca/hca_u8
     - study/inputs
