@@ -124,6 +124,7 @@ stages:
     - study/runs/alpha-auto/ist/hca/hca_u8
     - study/runs/alpha-auto/ist/hca/hca_u13.76
     - study/runs/alpha-auto/pst/hca/hca_u8
+    - study/runs/alpha-auto/pst/hca/hca_u13.76
     - study/runs/alpha-auto/pss/hca/hca_u8
     - study/inputs
     params:
