@@ -75,6 +75,16 @@ stages:
         cache: false
         persist: true
     frozen: true
+  auto-pst-hca:
+    wdir: ..
+    cmd: python stages/study_unit.py auto-pst-hca
+    deps: *id001
+    params: *id002
+    outs:
+    - study/runs/alpha-auto/pst/hca:
+        cache: false
+        persist: true
+    frozen: true
   auto-sac-hca:
     wdir: ..
     cmd: python stages/study_unit.py auto-sac-hca
@@ -128,12 +138,11 @@ stages:
     - study/runs/alpha-auto/pss/hch
     - study/runs/alpha-auto/sac/hch
     - study/runs/alpha-auto/ist/hca
+    - study/runs/alpha-auto/pst/hca
     - study/runs/alpha-auto/sac/hca
     - study/runs/alpha-auto/sac/hcu
     - study/runs/alpha-0.5/ist/hch
     - study/runs/alpha-0.5/sac/hch
-    - study/runs/alpha-auto/pst/hca/hca_u8
-    - study/runs/alpha-auto/pst/hca/hca_u13.76
     - study/runs/alpha-auto/pss/hca/hca_u8
     - study/inputs
     params:
