@@ -16,7 +16,7 @@ import pandas as pd
 
 from ist import pipeline
 from ist.io import write_text
-from ist.params import ParamError, load
+from ist.params import load
 from ist.report import FAMILY_LABELS, level_label
 from ist.study import inputs
 from ist.study import skills_alone as sa
@@ -25,9 +25,7 @@ from ist.study import skills_alone as sa
 def main(episodes: int = 3) -> None:
     params = load()
     pipeline.require("data/diayn/policy.pt", "pretrain_diayn")
-    bad = inputs.problems()
-    if bad:
-        raise ParamError(f"the study's inputs: {'; '.join(bad)} (`git checkout -- {inputs.DIR}` restores them)")
+    inputs.require(what="skills_alone: ")
     rows = sa.skills_alone(params, episodes=episodes)
     labels = {r["level"]: f"{FAMILY_LABELS[r['family']]} {level_label(r['geometry'])}" for r in rows}
     write_text("reports/study/skills_alone.csv", pd.DataFrame(rows, columns=sa.COLUMNS).to_csv(index=False,

@@ -155,11 +155,8 @@ def main(names: list[str], list_units: bool = False, declare: bool = False, allo
         raise ParamError(f"the training code differs from the commit a unit would record ({', '.join(dirty[:5])}"
                          f"{' ...' if len(dirty) > 5 else ''}): commit it first")
     skill_units = [u.name for u in todo if u.method != "sac"]  # sac reads neither key states nor skills
-    bad = inputs.problems() if skill_units else []
-    if bad:
-        raise ParamError(f"{', '.join(skill_units)}: the study's inputs are not what {inputs.DIR}/{inputs.RECORD} "
-                         f"records ({'; '.join(bad)}); every skill level trained on them: "
-                         f"`git checkout -- {inputs.DIR}` restores them")
+    if skill_units:
+        inputs.require(what=f"{', '.join(skill_units)}: ")
     for unit in todo:
         train_unit(params, unit)
 

@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from ist.io import read_json, write_json, write_text
+from ist.params import ParamError
 from ist.runs import STUDY_BOUND, STUDY_SKILLS
 
 DIR = Path("study/inputs")
@@ -75,6 +76,18 @@ def problems(inputs_dir: str | Path = DIR) -> list[str]:
     want = read_json(d / RECORD)["md5"]
     out = [f"{d / f} is missing" for f in FILES if not (d / f).exists()]
     return out + [f"{d / f} differs from {RECORD}'s md5" for f in FILES if (d / f).exists() and md5(d / f) != want[f]]
+
+
+def require(inputs_dir: str | Path = DIR, what: str = "") -> None:
+    """Fail, naming what is wrong and how to restore it, unless the study's inputs are sound (:func:`problems`).
+
+    ``what``: what refuses to start (e.g. ``"auto-ist-hcu: "``), put before the message.
+    """
+    bad = problems(inputs_dir)
+    if bad:
+        d = Path(inputs_dir)
+        raise ParamError(f"{what}the study's inputs are not what {d}/{RECORD} records ({'; '.join(bad)}); "
+                         f"every skill level trained on them: `git checkout -- {d}` restores them")
 
 
 def matches_source(inputs_dir: str | Path = DIR, skills_dir: str | Path = "data/skills",
