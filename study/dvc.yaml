@@ -144,6 +144,8 @@ stages:
     - study/runs/alpha-0.5/ist/hch
     - study/runs/alpha-0.5/sac/hch
     - study/runs/alpha-auto/pss/hca/hca_u8
+    - study/runs/alpha-auto/pss/hca/hca_u13.76
+    - study/runs/alpha-auto/ist/hcu/hcu_h0.25
     - study/inputs
     params:
     - study
