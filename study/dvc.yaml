@@ -146,6 +146,7 @@ stages:
     - study/runs/alpha-auto/pss/hca/hca_u8
     - study/runs/alpha-auto/pss/hca/hca_u13.76
     - study/runs/alpha-auto/ist/hcu/hcu_h0.25
+    - study/runs/alpha-auto/ist/hcu/hcu_h0.3
     - study/inputs
     params:
     - study
