@@ -1,0 +1,108 @@
+"""How far each final policy gets: where a method never succeeds, does it stall at the obstacle or short of it?
+
+A run's success rate says only whether it crossed the line. This rolls out each run's final policy
+(``policy.pt``) for one episode as it is evaluated (deterministic actions, the skills' actions
+sampled: stages/tables.py), on the study's skills and key states' bound (ist.study.inputs), and
+records the torso's largest x and largest height (``qpos[1]``, above its initial 0.7 m: what HCA's
+success rule reads) and the share of its steps spent flipped (torso pitch outside ist.envs'
+``PITCH_RANGE``: a flipped cheetah past the line does not succeed), beside where the
+level's obstacle begins and where success lies, in metres. The episode lasts the run's cap and
+stops at success, as in training.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Iterable, Mapping, Sequence
+
+import numpy as np
+
+from ist.study.load import Run
+
+COLUMNS = ("method", "alpha", "family", "level", "seed", "success", "final_x", "max_x", "max_rise", "flipped",
+           "steps", "obstacle_x", "goal")
+
+
+def obstacle(family: str, geometry: Mapping[str, float]) -> tuple[float, str]:
+    """Where the level's obstacle begins (x, m: the hurdle's near face, the ramp's foot, the first step)
+    and its success rule, in words, from ist.envs' geometry."""
+    from ist import envs
+
+    if family == "hch":
+        return envs.hurdle_x(geometry["d"]) - envs.HURDLE_THICKNESS / 2, f"x > {geometry['d']:g}"
+    if family == "hca":
+        return envs.RAMP_FOOT_X, f"rise ≥ {envs.HCA_SUCCESS_RISE:g}, about x {envs.ramp_success_x(geometry['u']):.1f}"
+    if family == "hcu":
+        return envs.STEPS_START_X, f"x > {envs.HCU_SUCCESS_X:g}"
+    raise ValueError(f"family must be one of hch, hca, hcu, got {family!r}")
+
+
+def policy_reach(run: Run, params: Mapping[str, Any], *, inputs_dir: str | Path = "study/inputs",
+                 diayn_dir: str | Path = "data/diayn", seed: int = 0) -> dict[str, Any]:
+    """One episode of ``run``'s final policy: a row of :data:`COLUMNS` (x and rise in metres)."""
+    from ist import envs, transfer
+    from ist.study.inputs import bound
+    from ist.study.plan import episode_cap
+
+    tp = params["transfer"]
+    agent, _ = transfer.load_policy(run.path / "policy.pt")
+    cap = run.max_steps or episode_cap(tp, run.method)
+    env = transfer.make_method_env(run.method, run.family, dict(run.geometry), cap,
+                                   inputs=None if run.method == "sac" else bound(inputs_dir, tp["input_clip"]),
+                                   skills_dir=inputs_dir, diayn_dir=diayn_dir, skill_obs=tp["skill_obs"])
+    obs, _ = env.reset(seed=seed)
+    data = env.unwrapped.data
+    xs, rises, success, steps, flipped = [float(data.qpos[0])], [float(data.qpos[1])], False, 0, 0
+    while True:
+        obs, _, terminated, truncated, info = env.step(agent.act(obs, deterministic=True))
+        steps += 1
+        xs.append(float(data.qpos[0]))
+        rises.append(float(data.qpos[1]))
+        flipped += not envs.PITCH_RANGE[0] < float(data.qpos[2]) < envs.PITCH_RANGE[1]
+        success = success or bool(info["success"])
+        if terminated or truncated:
+            break
+    env.close()
+    obstacle_x, goal = obstacle(run.family, run.geometry)
+    return {"method": run.method, "alpha": run.alpha, "family": run.family, "level": run.level, "seed": run.seed,
+            "success": success, "final_x": xs[-1], "max_x": max(xs), "max_rise": max(rises), "flipped": flipped / steps, "steps": steps,
+            "obstacle_x": obstacle_x, "goal": goal}
+
+
+def reach_rows(runs: Iterable[Run], params: Mapping[str, Any], *, inputs_dir: str | Path = "study/inputs",
+               families: Sequence[str] | None = None, progress=None) -> list[dict[str, Any]]:
+    """:func:`policy_reach` of every run with a ``policy.pt`` (of ``families``, if given), in the runs' order."""
+    todo = [r for r in runs if (families is None or r.family in families) and (r.path / "policy.pt").exists()]
+    rows = []
+    for i, r in enumerate(todo):
+        rows.append(policy_reach(r, params, inputs_dir=inputs_dir))
+        if progress:
+            progress(f"[{i + 1}/{len(todo)}] {r.method} {r.level} seed {r.seed}: max x {rows[-1]['max_x']:.1f} m")
+    return rows
+
+
+def reach_markdown(rows: Sequence[Mapping[str, Any]], level_labels: Mapping[str, str]) -> str:
+    """One table a family: one row a method (and alpha), one column a level, ``max x m (rise m), k/n``.
+
+    Each cell is the mean over seeds of the final policy's largest torso x and, in brackets, its
+    largest rise (``max_rise``), then how many of its seeds' final episodes succeeded, and the mean
+    share of steps flipped where it is 1 % or more."""
+    out = []
+    for family in dict.fromkeys(r["family"] for r in rows):
+        sub = [r for r in rows if r["family"] == family]
+        levels = list(dict.fromkeys(r["level"] for r in sub))
+        heads = [f"{level_labels.get(lv, lv)} (obstacle at x {next(r['obstacle_x'] for r in sub if r['level'] == lv):.1f}; "
+                 f"{next(r['goal'] for r in sub if r['level'] == lv)})" for lv in levels]
+        out += ["| method | " + " | ".join(heads) + " |", "|---|" + "---|" * len(levels)]
+        for method, alpha in dict.fromkeys((r["method"], r["alpha"]) for r in sub):
+            cells = []
+            for lv in levels:
+                rs = [r for r in sub if (r["method"], r["alpha"], r["level"]) == (method, alpha, lv)]
+                cells.append("" if not rs else
+                             f"{np.mean([r['max_x'] for r in rs]):.1f} m ({np.mean([r['max_rise'] for r in rs]):.2f} m), "
+                             f"{sum(bool(r['success']) for r in rs)}/{len(rs)}"
+                             + (f", flipped {100 * f:.0f} %" if (f := np.mean([r['flipped'] for r in rs])) >= 0.01 else ""))
+            name = method.upper() + ("" if alpha == "auto" else f", alpha {alpha}")
+            out.append(f"| {name} | " + " | ".join(cells) + " |")
+        out.append("")
+    return "\n".join(out)

@@ -1,0 +1,81 @@
+"""ist.study.reach and stages/study_reach.py: how far the study's final policies get."""
+
+from pathlib import Path
+
+import pytest
+
+from ist import envs
+from ist.params import ParamError, load
+from ist.study import reach
+from ist.study.load import load_runs
+
+RUNS = Path("study/runs")
+
+
+def _run(method: str, level: str, seed: int):
+    runs = [r for r in load_runs(RUNS) if (r.alpha, r.method, r.level, r.seed) == ("auto", method, level, seed)]
+    if not runs:
+        pytest.skip(f"study run {method} {level} seed {seed} is not committed")
+    return runs[0]
+
+
+def test_obstacle_is_where_the_envs_put_it():
+    assert reach.obstacle("hch", {"d": 2.2, "h": 0.3}) == (pytest.approx(0.9), "x > 2.2")
+    assert reach.obstacle("hch", {"d": 3.2, "h": 0.3})[0] == pytest.approx(1.4)
+    assert reach.obstacle("hca", {"u": 8.0})[0] == envs.RAMP_FOOT_X
+    assert reach.obstacle("hca", {"u": 8.0})[1] == f"rise ≥ 1, about x {envs.ramp_success_x(8.0):.1f}"
+    assert 12.5 < envs.ramp_success_x(8.0) < 13.5  # 5 m to the foot, then 1.13 m up at tan 8 deg
+    assert reach.obstacle("hcu", {"h": 0.25}) == (1.0, "x > 6")
+    with pytest.raises(ValueError, match="family must be one of"):
+        reach.obstacle("hc", {})
+
+
+def test_a_final_policy_that_succeeds_rises_past_the_success_line():
+    """PSS's seed 2 on HCA u=13.76 deg: its final policy succeeded in every evaluation episode."""
+    run = _run("pss", "hca_u13.76", 2)
+    assert run.eval_success_rate == 1.0
+    row = reach.policy_reach(run, load())
+    assert row["success"] is True
+    assert row["max_rise"] >= envs.HCA_SUCCESS_RISE  # the env's own rule, read from the simulated state
+    assert row["steps"] < run.max_steps  # success ends the episode
+    assert row["max_x"] > envs.RAMP_FOOT_X
+    assert 0.0 <= row["flipped"] < 1.0  # it succeeded, so it was upright at the end
+    assert reach.policy_reach(run, load()) == row  # seeded: the same episode twice
+
+
+def test_a_final_policy_that_fails_runs_to_its_cap_short_of_the_line():
+    run = _run("sac", "hcu_h0.25", 0)
+    row = reach.policy_reach(run, load())
+    assert row["success"] is False
+    assert row["steps"] == run.max_steps == 500
+    assert row["final_x"] <= row["max_x"] <= envs.HCU_SUCCESS_X
+    assert set(row) == set(reach.COLUMNS)
+
+
+def test_reach_markdown_means_over_seeds_and_counts_successes():
+    base = {"alpha": "auto", "family": "hcu", "level": "hcu_h0.25", "obstacle_x": 1.0, "goal": "x > 6",
+            "final_x": 0.0, "steps": 500}
+    rows = [{**base, "method": "ist", "seed": 0, "max_x": 1.0, "max_rise": 0.25, "success": False, "flipped": 0.0},
+            {**base, "method": "ist", "seed": 1, "max_x": 3.0, "max_rise": 0.75, "success": True, "flipped": 0.0},
+            {**base, "method": "sac", "seed": 0, "max_x": 0.4, "max_rise": 0.1, "success": False, "flipped": 0.9}]
+    md = reach.reach_markdown(rows, {"hcu_h0.25": "HCU h=0.25"})
+    assert "| HCU h=0.25 (obstacle at x 1.0; x > 6) |" in md
+    assert "| IST | 2.0 m (0.50 m), 1/2 |" in md
+    assert "| SAC | 0.4 m (0.10 m), 0/1, flipped 90 % |" in md
+
+
+def test_stage_refuses_an_unknown_family_before_any_work(tmp_path, monkeypatch):
+    import stages.study_reach as stage
+
+    monkeypatch.setattr(stage, "CSV", tmp_path / "reach.csv")
+    with pytest.raises(ParamError, match="--families: unknown hcx; allowed: hch, hca, hcu"):
+        stage.main(["hcu", "hcx"])
+    assert not (tmp_path / "reach.csv").exists()
+
+
+def test_a_policy_past_the_line_without_success_was_flipped():
+    """SAC's seed 0 on HCH d=2.2: its final policy runs far past the line, somersaulting (REFERENCE.md)."""
+    run = _run("sac", "hch_d2.2_h0.3", 0)
+    row = reach.policy_reach(run, load())
+    assert row["max_x"] > 2.2 and row["success"] is False
+    assert row["flipped"] > 0.5  # upright past x = 2.2 would have been a success
