@@ -115,6 +115,16 @@ stages:
         cache: false
         persist: true
     frozen: true
+  0.5-pst-hch:
+    wdir: ..
+    cmd: python stages/study_unit.py 0.5-pst-hch
+    deps: *id001
+    params: *id002
+    outs:
+    - study/runs/alpha-0.5/pst/hch:
+        cache: false
+        persist: true
+    frozen: true
   0.5-sac-hch:
     wdir: ..
     cmd: python stages/study_unit.py 0.5-sac-hch
@@ -142,6 +152,7 @@ stages:
     - study/runs/alpha-auto/sac/hca
     - study/runs/alpha-auto/sac/hcu
     - study/runs/alpha-0.5/ist/hch
+    - study/runs/alpha-0.5/pst/hch
     - study/runs/alpha-0.5/sac/hch
     - study/runs/alpha-auto/pss/hca/hca_u8
     - study/runs/alpha-auto/pss/hca/hca_u13.76
