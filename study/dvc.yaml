@@ -95,6 +95,16 @@ stages:
         cache: false
         persist: true
     frozen: true
+  auto-ist-hcu:
+    wdir: ..
+    cmd: python stages/study_unit.py auto-ist-hcu
+    deps: *id001
+    params: *id002
+    outs:
+    - study/runs/alpha-auto/ist/hcu:
+        cache: false
+        persist: true
+    frozen: true
   auto-sac-hcu:
     wdir: ..
     cmd: python stages/study_unit.py auto-sac-hcu
@@ -150,14 +160,13 @@ stages:
     - study/runs/alpha-auto/ist/hca
     - study/runs/alpha-auto/pst/hca
     - study/runs/alpha-auto/sac/hca
+    - study/runs/alpha-auto/ist/hcu
     - study/runs/alpha-auto/sac/hcu
     - study/runs/alpha-0.5/ist/hch
     - study/runs/alpha-0.5/pst/hch
     - study/runs/alpha-0.5/sac/hch
     - study/runs/alpha-auto/pss/hca/hca_u8
     - study/runs/alpha-auto/pss/hca/hca_u13.76
-    - study/runs/alpha-auto/ist/hcu/hcu_h0.25
-    - study/runs/alpha-auto/ist/hcu/hcu_h0.3
     - study/inputs
     params:
     - study
