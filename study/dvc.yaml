@@ -85,6 +85,16 @@ stages:
         cache: false
         persist: true
     frozen: true
+  auto-pss-hca:
+    wdir: ..
+    cmd: python stages/study_unit.py auto-pss-hca
+    deps: *id001
+    params: *id002
+    outs:
+    - study/runs/alpha-auto/pss/hca:
+        cache: false
+        persist: true
+    frozen: true
   auto-sac-hca:
     wdir: ..
     cmd: python stages/study_unit.py auto-sac-hca
@@ -159,14 +169,14 @@ stages:
     - study/runs/alpha-auto/sac/hch
     - study/runs/alpha-auto/ist/hca
     - study/runs/alpha-auto/pst/hca
+    - study/runs/alpha-auto/pss/hca
     - study/runs/alpha-auto/sac/hca
     - study/runs/alpha-auto/ist/hcu
     - study/runs/alpha-auto/sac/hcu
     - study/runs/alpha-0.5/ist/hch
     - study/runs/alpha-0.5/pst/hch
     - study/runs/alpha-0.5/sac/hch
-    - study/runs/alpha-auto/pss/hca/hca_u8
-    - study/runs/alpha-auto/pss/hca/hca_u13.76
+    - study/runs/alpha-auto/pst/hcu/hcu_h0.25
     - study/inputs
     params:
     - study
