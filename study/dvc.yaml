@@ -177,6 +177,7 @@ stages:
     - study/runs/alpha-0.5/pst/hch
     - study/runs/alpha-0.5/sac/hch
     - study/runs/alpha-auto/pst/hcu/hcu_h0.25
+    - study/runs/alpha-auto/pst/hcu/hcu_h0.3
     - study/inputs
     params:
     - study
