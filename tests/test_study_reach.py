@@ -79,3 +79,20 @@ def test_a_policy_past_the_line_without_success_was_flipped():
     row = reach.policy_reach(run, load())
     assert row["max_x"] > 2.2 and row["success"] is False
     assert row["flipped"] > 0.5  # upright past x = 2.2 would have been a success
+
+
+def test_the_rollout_runs_at_its_runs_thread_count_whatever_the_callers():
+    """PST's seed 2 on HCU h=0.25 trained at 1 thread; at 2 threads its matmuls round otherwise and, on a
+    2-core EPYC, its episode stops at 1.3 m instead of crossing the line: the row must not depend on that."""
+    import torch
+
+    from ist.executor import torch_threads
+
+    run = _run("pst", "hcu_h0.25", 2)
+    assert run.summary["threads"] == 1
+    rows = []
+    for n in (1, 2):
+        with torch_threads(n):
+            rows.append(reach.policy_reach(run, load()))
+            assert torch.get_num_threads() == n  # the caller's count is restored
+    assert rows[0] == rows[1]

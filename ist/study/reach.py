@@ -8,6 +8,11 @@ success rule reads) and the share of its steps spent flipped (torso pitch outsid
 ``PITCH_RANGE``: a flipped cheetah past the line does not succeed), beside where the
 level's obstacle begins and where success lies, in metres. The episode lasts the run's cap and
 stops at success, as in training.
+
+The rollout runs at the torch thread count its run trained at (``threads`` in the run's
+summary), whatever the caller's: another count rounds the policy's and skills' matmuls
+differently, and the cheetah's dynamics grow that into another episode (PST's HCU h=0.25 seed 2
+crosses the line at 1 thread, its units' count, and stops at 1.3 m at 2 on a 2-core EPYC).
 """
 
 from __future__ import annotations
@@ -40,6 +45,14 @@ def obstacle(family: str, geometry: Mapping[str, float]) -> tuple[float, str]:
 def policy_reach(run: Run, params: Mapping[str, Any], *, inputs_dir: str | Path = "study/inputs",
                  diayn_dir: str | Path = "data/diayn", seed: int = 0) -> dict[str, Any]:
     """One episode of ``run``'s final policy: a row of :data:`COLUMNS` (x and rise in metres)."""
+    from ist import executor
+
+    with executor.torch_threads(int(run.summary.get("threads", 1))):
+        return _policy_reach(run, params, inputs_dir=inputs_dir, diayn_dir=diayn_dir, seed=seed)
+
+
+def _policy_reach(run: Run, params: Mapping[str, Any], *, inputs_dir: str | Path, diayn_dir: str | Path,
+                  seed: int) -> dict[str, Any]:
     from ist import envs, transfer
     from ist.study.inputs import bound
     from ist.study.plan import episode_cap
