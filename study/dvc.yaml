@@ -115,6 +115,16 @@ stages:
         cache: false
         persist: true
     frozen: true
+  auto-pst-hcu:
+    wdir: ..
+    cmd: python stages/study_unit.py auto-pst-hcu
+    deps: *id001
+    params: *id002
+    outs:
+    - study/runs/alpha-auto/pst/hcu:
+        cache: false
+        persist: true
+    frozen: true
   auto-sac-hcu:
     wdir: ..
     cmd: python stages/study_unit.py auto-sac-hcu
@@ -172,12 +182,12 @@ stages:
     - study/runs/alpha-auto/pss/hca
     - study/runs/alpha-auto/sac/hca
     - study/runs/alpha-auto/ist/hcu
+    - study/runs/alpha-auto/pst/hcu
     - study/runs/alpha-auto/sac/hcu
     - study/runs/alpha-0.5/ist/hch
     - study/runs/alpha-0.5/pst/hch
     - study/runs/alpha-0.5/sac/hch
-    - study/runs/alpha-auto/pst/hcu/hcu_h0.25
-    - study/runs/alpha-auto/pst/hcu/hcu_h0.3
+    - study/runs/alpha-auto/pss/hcu/hcu_h0.25
     - study/inputs
     params:
     - study
