@@ -89,7 +89,7 @@ def test_the_rollout_runs_at_its_runs_thread_count_whatever_the_callers():
     from ist.executor import torch_threads
 
     run = _run("pst", "hcu_h0.25", 2)
-    assert run.summary["threads"] == 1
+    assert run.threads == run.summary["threads"] == 1
     rows = []
     for n in (1, 2):
         with torch_threads(n):

@@ -50,7 +50,7 @@ def render_ist_frames(runs: Sequence[Run], params: Mapping[str, Any], out_dir: s
             notes[r.level] = f"{r.level}: skipped, {'; '.join(bad)}"
         todo = []
     if todo:
-        from ist import transfer
+        from ist import executor, transfer
         from ist.render import render_frames, save_gif, save_strip
 
         tp = params["transfer"]
@@ -63,7 +63,9 @@ def render_ist_frames(runs: Sequence[Run], params: Mapping[str, Any], out_dir: s
             env = transfer.make_method_env("ist", r.family, dict(r.geometry), cap, inputs=inputs,
                                            skills_dir=inputs_dir, skill_obs=tp["skill_obs"],
                                            render_mode="rgb_array", width=320, height=240)
-            frames = render_frames(env, policy=lambda o, a=agent: a.act(o, deterministic=True), steps=cap, every=4)
+            with executor.torch_threads(r.threads):  # as it trained: another count rounds it into another episode
+                frames = render_frames(env, policy=lambda o, a=agent: a.act(o, deterministic=True), steps=cap,
+                                       every=4)
             save_gif(frames, out_dir / f"ist_{r.level}.gif", fps=5)
             save_strip(frames, out_dir / f"ist_{r.level}.png", n=n_frames)
             notes[r.level] = f"{r.level}: ist_{r.level}.png, ist_{r.level}.gif (seed {r.seed})"

@@ -45,6 +45,12 @@ class Run:
     def episodes(self) -> int:
         return int(len(self.success))
 
+    @property
+    def threads(self) -> int:
+        """The torch threads it trained at (its summary's ``threads``; 1, the study's, where unrecorded):
+        a replay of its policy runs at this count, since another rounds its matmuls otherwise."""
+        return int(self.summary.get("threads", 1))
+
 
 _SEED_DIR = re.compile(r"seed(\d+)$")
 

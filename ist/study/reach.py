@@ -9,8 +9,8 @@ success rule reads) and the share of its steps spent flipped (torso pitch outsid
 level's obstacle begins and where success lies, in metres. The episode lasts the run's cap and
 stops at success, as in training.
 
-The rollout runs at the torch thread count its run trained at (``threads`` in the run's
-summary), whatever the caller's: another count rounds the policy's and skills' matmuls
+The rollout runs at the torch thread count its run trained at (``Run.threads``), whatever
+the caller's: another count rounds the policy's and skills' matmuls
 differently, and the cheetah's dynamics grow that into another episode (PST's HCU h=0.25 seed 2
 crosses the line at 1 thread, its units' count, and stops at 1.3 m at 2 on a 2-core EPYC).
 """
@@ -45,15 +45,7 @@ def obstacle(family: str, geometry: Mapping[str, float]) -> tuple[float, str]:
 def policy_reach(run: Run, params: Mapping[str, Any], *, inputs_dir: str | Path = "study/inputs",
                  diayn_dir: str | Path = "data/diayn", seed: int = 0) -> dict[str, Any]:
     """One episode of ``run``'s final policy: a row of :data:`COLUMNS` (x and rise in metres)."""
-    from ist import executor
-
-    with executor.torch_threads(int(run.summary.get("threads", 1))):
-        return _policy_reach(run, params, inputs_dir=inputs_dir, diayn_dir=diayn_dir, seed=seed)
-
-
-def _policy_reach(run: Run, params: Mapping[str, Any], *, inputs_dir: str | Path, diayn_dir: str | Path,
-                  seed: int) -> dict[str, Any]:
-    from ist import envs, transfer
+    from ist import envs, executor, transfer
     from ist.study.inputs import bound
     from ist.study.plan import episode_cap
 
@@ -66,15 +58,16 @@ def _policy_reach(run: Run, params: Mapping[str, Any], *, inputs_dir: str | Path
     obs, _ = env.reset(seed=seed)
     data = env.unwrapped.data
     xs, rises, success, steps, flipped = [float(data.qpos[0])], [float(data.qpos[1])], False, 0, 0
-    while True:
-        obs, _, terminated, truncated, info = env.step(agent.act(obs, deterministic=True))
-        steps += 1
-        xs.append(float(data.qpos[0]))
-        rises.append(float(data.qpos[1]))
-        flipped += not envs.PITCH_RANGE[0] < float(data.qpos[2]) < envs.PITCH_RANGE[1]
-        success = success or bool(info["success"])
-        if terminated or truncated:
-            break
+    with executor.torch_threads(run.threads):
+        while True:
+            obs, _, terminated, truncated, info = env.step(agent.act(obs, deterministic=True))
+            steps += 1
+            xs.append(float(data.qpos[0]))
+            rises.append(float(data.qpos[1]))
+            flipped += not envs.PITCH_RANGE[0] < float(data.qpos[2]) < envs.PITCH_RANGE[1]
+            success = success or bool(info["success"])
+            if terminated or truncated:
+                break
     env.close()
     obstacle_x, goal = obstacle(run.family, run.geometry)
     return {"method": run.method, "alpha": run.alpha, "family": run.family, "level": run.level, "seed": run.seed,
