@@ -31,10 +31,9 @@ from ist import pipeline  # noqa: E402
 from ist.io import read_json, write_json, write_text  # noqa: E402
 from ist.params import ParamError, load  # noqa: E402
 from ist.study import inputs, plan, record  # noqa: E402
-from ist.study.bootstrap import bootstrap_difference_ci  # noqa: E402
+from ist.study.compare import cell_comparison  # noqa: E402
 from ist.study.load import Run, load_runs  # noqa: E402
-from ist.study.tables import (  # noqa: E402
-    by_cell, cell_text, difference_text, differences, study_table, temperature_differences, verdict)
+from ist.study.tables import cell_text, difference_text, differences, temperature_differences, verdict  # noqa: E402
 
 OUT = Path("study/xeon-skills")
 COLUMNS = ("method", "level", "alpha", "seeds", "rebuilt", "rebuilt_low", "rebuilt_high", "study", "study_low",
@@ -82,20 +81,10 @@ def train(method: str, level: str, out: Path = OUT, alpha: str = "auto") -> Path
 def comparison(rebuilt: list[Run], study: list[Run]) -> pd.DataFrame:
     """Each rebuilt cell beside the study's at the same (alpha, method, level): rates, intervals, their difference.
 
-    Both sides are :func:`ist.study.tables.study_table` rows (its rates, intervals and order); a rebuilt
-    cell with no study cell beside it is left out.
+    :func:`ist.study.compare.cell_comparison` over all of both sides' episodes; a rebuilt cell with
+    no study cell beside it is left out.
     """
-    runs = {"rebuilt": rebuilt, "study": study}
-    keys = ["alpha", "method", "level"]
-    sides = [study_table(rs)[[*keys, "seeds", "success_rate", "ci_low", "ci_high"]].rename(
-        columns={"success_rate": side, "ci_low": f"{side}_low", "ci_high": f"{side}_high"}) for side, rs in runs.items()]
-    df = sides[0].merge(sides[1].drop(columns="seeds"), on=keys, how="inner")  # keeps the rebuilt table's order
-    cells = {side: by_cell(rs) for side, rs in runs.items()}
-    ci = [bootstrap_difference_ci(*([r.success for r in cells[side][k]] for side in runs))
-          for k in zip(df.alpha, df.method, df.level, strict=True)]
-    df["difference"] = df.rebuilt - df.study
-    df["ci_low"], df["ci_high"] = [c[0] for c in ci], [c[1] for c in ci]
-    return df[list(COLUMNS)].reset_index(drop=True)
+    return cell_comparison(rebuilt, study, "rebuilt")[list(COLUMNS)]
 
 
 def _within_each(table, rebuilt: list[Run], study: list[Run], keys: list[str]) -> pd.DataFrame:

@@ -38,6 +38,7 @@ GENERATED = {
     "study/": "the study's runs and study/dvc.yaml, written by stages/study_unit.py",
     "reports/study/": "the study's tables and figures, written by stages/study_tables.py",
     "dvc_plots/": "written by `dvc plots show` / `dvc plots diff`",
+    "reports/compare.": "your runs beside the study's, written by `python stages/study_compare.py --out`",
     ".venv/": "the virtual environment .ci/install creates",
 }
 # Keys the docs name as removed: they must not come back into SCHEMA unnoticed.

@@ -4,9 +4,10 @@ The study is the transfer stage run at a larger size, unit by unit, its outputs 
 One module a task: :mod:`~ist.study.plan` plans it (:func:`units`, :func:`estimate_minutes`),
 :mod:`~ist.study.load` reads what the units wrote (:func:`load_runs`), :mod:`~ist.study.bootstrap`
 gives the intervals, :mod:`~ist.study.tables` the tables (:func:`study_table`, :func:`differences`,
-:func:`study_markdown`, :func:`flat_metrics`), :mod:`~ist.study.figures` the bands over seeds and
-:mod:`~ist.study.frames` Fig. 8. All are pure functions over plain data except the plotting and
-rendering functions, which write the files they are given; the names are re-exported here.
+:func:`study_markdown`, :func:`flat_metrics`), :mod:`~ist.study.figures` the bands over seeds,
+:mod:`~ist.study.frames` Fig. 8 and :mod:`~ist.study.compare` other runs beside the study's cells. All
+are pure functions over plain data except the plotting and rendering functions, which write the files
+they are given; the names are re-exported here.
 
 The grid
 --------

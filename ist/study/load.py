@@ -55,19 +55,23 @@ class Run:
 _SEED_DIR = re.compile(r"seed(\d+)$")
 
 
-def _alpha_of(rel: Path, summary: Mapping[str, Any]) -> str:
+def _alpha_of(rel: Path, summary: Mapping[str, Any], default: Any = None) -> str:
     for part in rel.parts:
         if part.startswith("alpha-"):
             return format_alpha(part[len("alpha-"):])
     if "alpha" in summary:
         return format_alpha(summary["alpha"])
+    if default is not None:
+        return format_alpha(default)
     raise ValueError(f"{rel}: no alpha-<a> directory above the run and no 'alpha' in its summary.json")
 
 
-def load_runs(root: str | Path) -> list[Run]:
+def load_runs(root: str | Path, alpha: Any = None) -> list[Run]:
     """Every run below the study runs root (layout: this module's docstring); [] when ``root`` is missing.
 
-    A run is a ``seed<s>/`` directory with ``summary.json`` and ``episodes.tsv``. Its success
+    ``alpha``: the temperature of runs whose path and summary name none (the transfer stage's
+    ``data/transfer/<method>/<level>/seed<s>``: its params' ``transfer.alpha``); without it such a
+    run is an error. A run is a ``seed<s>/`` directory with ``summary.json`` and ``episodes.tsv``. Its success
     flags, returns and lengths are read from ``episodes.tsv``; the summary's ``success_rate`` must agree
     with them (a ValueError otherwise), and two runs of one (alpha, method, level, seed) are an error.
     """
@@ -95,7 +99,7 @@ def load_runs(root: str | Path) -> list[Run]:
             raise ValueError(f"{run_dir}: summary.json success_rate {s['success_rate']} disagrees with "
                              f"episodes.tsv ({success.sum()}/{len(success)})")
         seed = int(s.get("seed", _SEED_DIR.match(run_dir.name).group(1)))
-        run = Run(alpha=_alpha_of(rel, s), method=str(s["method"]), family=str(s["family"]), level=str(s["level"]),
+        run = Run(alpha=_alpha_of(rel, s, alpha), method=str(s["method"]), family=str(s["family"]), level=str(s["level"]),
                   seed=seed, geometry=dict(s.get("geometry", {})), success=success, returns=returns,
                   lengths=lengths,
                   eval_success_rate=float(s.get("eval_success_rate", math.nan)),
