@@ -155,6 +155,16 @@ stages:
         cache: false
         persist: true
     frozen: true
+  0.5-pss-hch:
+    wdir: ..
+    cmd: python stages/study_unit.py 0.5-pss-hch
+    deps: *id001
+    params: *id002
+    outs:
+    - study/runs/alpha-0.5/pss/hch:
+        cache: false
+        persist: true
+    frozen: true
   0.5-sac-hch:
     wdir: ..
     cmd: python stages/study_unit.py 0.5-sac-hch
@@ -186,6 +196,7 @@ stages:
     - study/runs/alpha-auto/sac/hcu
     - study/runs/alpha-0.5/ist/hch
     - study/runs/alpha-0.5/pst/hch
+    - study/runs/alpha-0.5/pss/hch
     - study/runs/alpha-0.5/sac/hch
     - study/runs/alpha-auto/pss/hcu/hcu_h0.25
     - study/inputs
