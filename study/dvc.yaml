@@ -199,6 +199,7 @@ stages:
     - study/runs/alpha-0.5/pss/hch
     - study/runs/alpha-0.5/sac/hch
     - study/runs/alpha-auto/pss/hcu/hcu_h0.25
+    - study/runs/alpha-auto/pss/hcu/hcu_h0.3
     - study/inputs
     params:
     - study
