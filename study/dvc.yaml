@@ -125,6 +125,16 @@ stages:
         cache: false
         persist: true
     frozen: true
+  auto-pss-hcu:
+    wdir: ..
+    cmd: python stages/study_unit.py auto-pss-hcu
+    deps: *id001
+    params: *id002
+    outs:
+    - study/runs/alpha-auto/pss/hcu:
+        cache: false
+        persist: true
+    frozen: true
   auto-sac-hcu:
     wdir: ..
     cmd: python stages/study_unit.py auto-sac-hcu
@@ -193,13 +203,12 @@ stages:
     - study/runs/alpha-auto/sac/hca
     - study/runs/alpha-auto/ist/hcu
     - study/runs/alpha-auto/pst/hcu
+    - study/runs/alpha-auto/pss/hcu
     - study/runs/alpha-auto/sac/hcu
     - study/runs/alpha-0.5/ist/hch
     - study/runs/alpha-0.5/pst/hch
     - study/runs/alpha-0.5/pss/hch
     - study/runs/alpha-0.5/sac/hch
-    - study/runs/alpha-auto/pss/hcu/hcu_h0.25
-    - study/runs/alpha-auto/pss/hcu/hcu_h0.3
     - study/inputs
     params:
     - study
