@@ -39,10 +39,12 @@ def notes(yours: list[Run], study: list[Run], compared: pd.DataFrame, inputs_dir
                         if (k := (r.alpha, r.method, r.level)) in caps and r.max_steps != caps[k]})
     if other_cap:
         out.append("another episode cap (transfer.max_steps or pss_max_steps) than the study's: " + "; ".join(other_cap))
-    if any(m != "sac" for m in compared.method) and not Path("data/skills").exists():
+    if not any(m != "sac" for m in compared.method):  # SAC reads no skills
+        return out
+    if not Path("data/skills").exists():
         out.append("data/skills is not in this work tree: which build of the skills your skill methods trained on "
                    "is unknown")
-    elif any(m != "sac" for m in compared.method):
+    else:
         same = inputs.matches_source(inputs_dir)
         out.append("your skill methods trained on the study's build of the skills (data/skills and data/collect are "
                    f"what {inputs_dir} was written from)" if same else
@@ -53,8 +55,8 @@ def notes(yours: list[Run], study: list[Run], compared: pd.DataFrame, inputs_dir
 
 def main(runs_dir: str | Path = "data/transfer", study_root: str | Path = "study/runs", out: str | Path | None = None,
          params_path: str | Path = "params.yaml", inputs_dir: str | Path = inputs.DIR) -> pd.DataFrame:
-    alpha = load(params_path)["transfer"]["alpha"]
-    yours = load_runs(runs_dir, alpha=alpha)
+    params = load(params_path)
+    yours = load_runs(runs_dir, alpha=params["transfer"]["alpha"])
     if not yours:
         raise ParamError(f"no transfer runs below {runs_dir}: run `dvc repro` (or `dvc exp run`) first, or name "
                          "another directory with --runs")
@@ -62,7 +64,7 @@ def main(runs_dir: str | Path = "data/transfer", study_root: str | Path = "study
     df = cell_comparison(*matched_episodes(yours, study), side="yours")
     if df.empty:
         raise ParamError(f"none of the {len(yours)} runs below {runs_dir} is of a study cell (alpha auto or "
-                         f"{load(params_path)['study']['arm_alpha']}, a Table 1 level): nothing to compare")
+                         f"{params['study']['arm_alpha']}, a Table 1 level): nothing to compare")
     md = comparison_markdown(df, "yours", notes(yours, study, df, Path(inputs_dir)))
     print(md, end="")
     if out is not None:
