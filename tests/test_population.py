@@ -196,3 +196,76 @@ def test_bfloat16_update_rounds_the_products_but_stays_close():
     torch.testing.assert_close(o16["q_mean"], o32["q_mean"], rtol=0.05, atol=0.02)
     torch.testing.assert_close(o16["q_loss"], o32["q_loss"], rtol=0.05, atol=0.02)
     assert all(p.dtype == torch.float32 for p in bf16.actor.parameters())  # weights stay fp32
+
+
+def _tail_run(stops, compile: bool = False, total: int = 500):
+    cfg = SACConfig(hidden_sizes=(32, 32), batch_size=32, learning_starts=100, buffer_size=1_000, compile=compile,
+                    device="cpu")
+    pop = PopulationSAC(3, 1, cfg, seeds=[3, 5, 7, 9])
+    envs = [gym.make("Pendulum-v1", max_episode_steps=100) for _ in range(4)]
+    return pop, train_population(envs, pop, total, stop=stops)
+
+
+def test_members_left_running_step_as_in_a_population_that_all_runs_to_the_end():
+    """Byte for byte (eager): runs that finish early are set aside, down to one member computed alone."""
+    early = [lambda e: len(e) >= 2, None, lambda e: len(e) >= 3, lambda e: len(e) >= 4]  # 4 -> 3 -> 2 -> 1 live
+    a, ra = _tail_run(early)
+    b, rb = _tail_run([None] * 4)
+    assert [len(r.episodes) for r in ra] == [2, 5, 3, 4] and [len(r.episodes) for r in rb] == [5] * 4
+    for i, r in enumerate(ra):
+        assert r.episodes == rb[i].episodes[:len(r.episodes)]  # returns as floats, exactly
+    ma, mb = a.member_state_dict(1), b.member_state_dict(1)
+    for key in ("actor", "qf", "qf_target"):
+        for name in ma[key]:
+            assert torch.equal(ma[key][name], mb[key][name]), (key, name)
+    for key in ("actor_opt", "q_opt", "alpha_opt"):
+        for x, y in zip(ma[key]["exp_avg"] + ma[key]["exp_avg_sq"], mb[key]["exp_avg"] + mb[key]["exp_avg_sq"],
+                        strict=True):
+            assert torch.equal(x, y)
+    assert torch.equal(ma["log_alpha"], mb["log_alpha"]) and torch.equal(ma["generator"], mb["generator"])
+    assert a.active == [0, 1, 2, 3]  # the loop hands the population back whole
+
+
+def test_set_active_sets_members_aside_unchanged_and_shrinks_the_update():
+    cfg = SACConfig(hidden_sizes=(16, 16), batch_size=8, buffer_size=100, compile=False, device="cpu")
+    pop = _filled(cfg, [0, 1, 2])
+    pop.update()
+    before = [pop.member_state_dict(i) for i in range(3)]
+    pop.set_active([2])
+    assert pop.active == [2] and pop.actor.weights[0].shape[0] == 1 and pop.q_opt.exp_avg[0].shape[0] == 1
+    out = pop.update(members=[2])
+    assert out["q_mean"].shape == (1,)
+    acts = pop.act(np.ones((3, 5), dtype=np.float32), deterministic=True)
+    assert np.all(acts[:2] == 0) and np.any(acts[2] != 0)  # set-aside rows are 0
+    with pytest.raises(ValueError, match="member 0 is set aside"):
+        pop.update(members=[0])
+    pop.set_active([0, 1, 2])
+    for i in (0, 1):  # set aside: bit for bit what they were
+        after = pop.member_state_dict(i)
+        for key in ("actor", "qf", "qf_target"):
+            for name in after[key]:
+                assert torch.equal(after[key][name], before[i][key][name])
+    assert not torch.equal(pop.member_state_dict(2)["actor"]["mean.weight"], before[2]["actor"]["mean.weight"])
+
+
+def test_compiled_update_of_fewer_members_rounds_within_a_bound():
+    """Compiled, the kernels for another member count round differently: measured and bounded here.
+
+    The same member, from the same state, takes 20 updates computed alone and computed among 4:
+    eager gives the same bytes; compiled, its weights differ by at most 1e-6 after 20 updates (measured:
+    4e-9 after one, 3e-8 after 20, on a 2-core AMD EPYC), and a training run then carries the difference
+    on like any rounding (docs/performance.md, "A population's tail").
+    """
+    base = dict(hidden_sizes=(32, 32), batch_size=32, buffer_size=500, device="cpu")
+    for compile in (False, True):
+        alone, among = (_filled(SACConfig(**base, compile=compile), [0, 1, 2, 3]) for _ in range(2))
+        alone.set_active([3])
+        for _ in range(20):
+            alone.update(members=[3])
+            among.update(members=[3])
+        ma, mb = alone.member_state_dict(3), among.member_state_dict(3)
+        diff = max((ma[k][n] - mb[k][n]).abs().max().item() for k in ("actor", "qf") for n in ma[k])
+        if compile:
+            assert 0.0 < diff < 1e-6, diff  # not 0: the bound is really needed
+        else:
+            assert diff == 0.0, diff

@@ -146,6 +146,9 @@ class SAC:
         """Gradient steps each member has taken (one learner: ``[num_updates]``)."""
         return [self.num_updates]
 
+    def set_active(self, members: Sequence[int]) -> None:
+        """Which members to compute (:meth:`PopulationSAC.set_active`); one learner is always computed."""
+
     # -- learning
 
     def sample_batch(self) -> Batch:

@@ -104,9 +104,10 @@ def train_population(envs: Sequence[gym.Env], agent: PopulationSAC, total_steps:
     all members past their warm-up; a member that stopped is left out of every later step. A
     checkpoint holds, for each member, a snapshot taken at that member's own first episode end
     after every ``checkpoint_every`` of its steps, so members whose episodes end at different
-    steps resume exactly too. ``relabel`` sees the stacked (M, B, ·) batch. ``before_step(live)``,
-    if given, is called with the live members' indices just before their envs step (the transfer
-    methods evaluate all members' skills there in one batched forward).
+    steps resume exactly too. A member that finished is set aside (``agent.set_active``), so the
+    update computes only the members still running. ``relabel`` sees the stacked (active, B, ·)
+    batch. ``before_step(live)``, if given, is called with the live members' indices just before
+    their envs step (the transfer methods evaluate all members' skills there in one batched forward).
     """
     if len(envs) != agent.members:
         raise ValueError(f"train_population: {len(envs)} envs for a population of {agent.members} members")
@@ -142,9 +143,10 @@ def _train_loop(envs: list[gym.Env], agent: SAC, total_steps: int, seeds: Sequen
         m.next_checkpoint = _next_checkpoint(m.step, checkpoint_every)
         if m.live:
             m.start_episode()
+    live = [i for i, m in enumerate(members) if m.live]
     try:
-        while any(m.live for m in members):
-            live = [i for i, m in enumerate(members) if m.live]
+        agent.set_active(live)  # members already done (a resumed checkpoint) are not computed
+        while live:
 
             # 1. act: uniform actions during a member's warm-up, its stochastic policy afterwards
             actions = _actions(agent, members, live, cfg.learning_starts)
@@ -190,8 +192,12 @@ def _train_loop(envs: list[gym.Env], agent: SAC, total_steps: int, seeds: Sequen
                     m.live = False
 
             bar.show()
+            if not all(members[i].live for i in live):  # a run finished: the others step at their own cost
+                live = [i for i in live if members[i].live]
+                agent.set_active(live)
         checkpoints.write(range(len(members)))
     finally:
+        agent.set_active(range(len(members)))  # the agent leaves the loop whole, as it came
         bar.close()
     return _results(members, agent, steps_at_start, t_start, time.perf_counter(), clock)
 

@@ -8,7 +8,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 import torch
 
-from ist.sac.agent import SAC, _np_rng_load, _np_rng_state
+from ist.sac.agent import SAC, _clone_tree, _np_rng_load, _np_rng_state
 from ist.sac.buffer import Batch, ReplayBuffer
 from ist.sac.config import SACConfig, keep_freed_memory, resolve_device
 from ist.sac.nets import StackedActor, TwinQ
@@ -28,6 +28,14 @@ class PopulationSAC(SAC):
     critics one stacked :class:`TwinQ` (``(M, 2, in, out)`` weights), so each layer of the update is
     one batched product for all members and ``torch.compile`` fuses the rest. A member can be
     left out of a step (``learn(members)``): it is computed but not applied.
+
+    A member that will not step again (its run is done) costs nothing once it is set aside with
+    :meth:`set_active`: the stacked tensors then hold only the active members (slot ``s`` holds
+    member ``self._held[s]``), so the update's products shrink with them, and the others' networks
+    and optimizer state wait, unchanged, until they are active again. Replay buffers, generators and
+    counters stay per member and are never moved. Every public method takes the population's member
+    indices, whatever the slots are; a member's arithmetic is its own at any number of active members
+    (``tests/test_population.py`` checks it byte for byte).
     """
 
     def __init__(self, obs_dim: int, act_dim: int, config: SACConfig | None = None,
@@ -53,6 +61,9 @@ class PopulationSAC(SAC):
         self.np_rngs = [np.random.default_rng(s) for s in seeds]
         self._member_updates = [0] * self.members
         self.num_updates = 0  # population steps (each advances the members it lists)
+        self._held = list(range(self.members))  # slot s of every stacked tensor holds member _held[s]
+        self._slot = {i: i for i in self._held}
+        self._parked: dict[int, dict[str, Any]] = {}  # set-aside members' networks and optimizer state
         self._all = torch.ones(self.members, dtype=torch.bool, device=self.device)
         self._update_fn = torch.compile(self._update_step) if config.compile else self._update_step
 
@@ -62,17 +73,22 @@ class PopulationSAC(SAC):
     def act(self, obs: np.ndarray, deterministic: bool = False, members: Sequence[int] | None = None) -> np.ndarray:
         """Actions (M, act_dim) for obs (M, obs_dim), each member acting on its row.
 
-        Stochastic actions draw noise from the generators of ``members`` only (default: all);
-        rows of other members are their deterministic actions.
+        Stochastic actions draw noise from the generators of ``members`` only (default: every active
+        member); rows of other active members are their deterministic actions, rows of members set
+        aside (:meth:`set_active`) are 0.
         """
-        o = torch.as_tensor(np.asarray(obs, dtype=np.float32), device=self.device).reshape(self.members, 1, -1)
+        held = self._held
+        o = torch.as_tensor(np.asarray(obs, dtype=np.float32)[held], device=self.device).reshape(len(held), 1, -1)
         mean, log_std = self.actor(o)
         u = mean.clone()
         if not deterministic:
-            for i in range(self.members) if members is None else members:
+            for i in held if members is None else members:
+                s = self._slot_of(i)
                 noise = torch.randn(mean.shape[1:], generator=self.generators[i], device=self.device)
-                u[i] = mean[i] + log_std[i].exp() * noise
-        return torch.tanh(u)[:, 0].cpu().numpy()
+                u[s] = mean[s] + log_std[s].exp() * noise
+        out = np.zeros((self.members, self.act_dim), dtype=np.float32)
+        out[held] = torch.tanh(u)[:, 0].cpu().numpy()
+        return out
 
     def policy_actions(self, obs: np.ndarray, members: Sequence[int]) -> np.ndarray:
         return self.act(obs, members=members)
@@ -103,16 +119,16 @@ class PopulationSAC(SAC):
     # -- learning
 
     def sample_batch(self, members: Sequence[int] | None = None) -> Batch:
-        """A (M, B, ·) batch: each listed member's from its buffer and generator, slot 0 for the rest."""
-        members = range(self.members) if members is None else members
+        """An (active members, B, ·) batch: each listed member's from its buffer and generator, slot 0 for the rest."""
+        members = self._held if members is None else members
         B = self.config.batch_size
-        idx = torch.zeros(self.members, B, dtype=torch.long, device=self.device)
+        idx = torch.zeros(len(self._held), B, dtype=torch.long, device=self.device)
         for i in members:  # the draw ReplayBuffer.sample makes, from the member's own generator
             size = self.buffers[i].size
             if size == 0:
                 raise ValueError(f"cannot sample from member {i}'s empty ReplayBuffer")
-            idx[i] = torch.randint(0, size, (B,), generator=self.generators[i], device=self.device)
-        rows = torch.arange(self.members, device=self.device).unsqueeze(1)
+            idx[self._slot_of(i)] = torch.randint(0, size, (B,), generator=self.generators[i], device=self.device)
+        rows = torch.as_tensor(self._held, dtype=torch.long, device=self.device).unsqueeze(1)
         return Batch(*(self._storage[k][rows, idx] for k in ReplayBuffer.FIELDS))
 
     def learn(self, members: Sequence[int], relabel: Callable[[Batch], Batch] | None = None) -> None:
@@ -120,67 +136,129 @@ class PopulationSAC(SAC):
         self.update(relabel(batch) if relabel is not None else batch, members)
 
     def update(self, batch: Batch | None = None, members: Sequence[int] | None = None) -> dict[str, torch.Tensor]:
-        """One step of the listed members (default: all), on ``batch`` (M, B, ·) or on fresh samples."""
-        members = list(range(self.members)) if members is None else list(members)
+        """One step of the listed members (default: the active ones), on ``batch`` (active, B, ·) or fresh samples."""
+        members = list(self._held) if members is None else list(members)
+        slots = [self._slot_of(i) for i in members]
         batch = self.sample_batch(members) if batch is None else Batch(*(t.detach() for t in batch))
         shape = batch.obs.shape[1:-1] + (self.act_dim,)
-        noise = torch.zeros(2, self.members, *shape, device=self.device)
-        for i in members:  # the order one learner draws them in: next-action noise, then policy noise
+        noise = torch.zeros(2, len(self._held), *shape, device=self.device)
+        for i, s in zip(members, slots, strict=True):  # one learner's order: next-action noise, then policy noise
             for k in range(2):
-                noise[k, i] = torch.randn(shape, generator=self.generators[i], device=self.device)
-        mask = self._all if len(members) == self.members else torch.zeros_like(self._all).index_fill_(
-            0, torch.as_tensor(members, dtype=torch.long, device=self.device), True)
+                noise[k, s] = torch.randn(shape, generator=self.generators[i], device=self.device)
+        mask = self._all if len(members) == len(self._held) else torch.zeros_like(self._all).index_fill_(
+            0, torch.as_tensor(slots, dtype=torch.long, device=self.device), True)
         out = self._call_update(batch, noise[0], noise[1], mask)
         self.num_updates += 1
         for i in members:
             self._member_updates[i] += 1
         return out
 
+    # -- which members are computed
+
+    def _slot_of(self, i: int) -> int:
+        try:
+            return self._slot[i]
+        except KeyError:
+            raise ValueError(f"member {i} is set aside (PopulationSAC.set_active): it cannot act or learn") from None
+
+    def _stacked(self) -> list[tuple[Callable[[], torch.Tensor], Callable[[torch.Tensor], None]]]:
+        """(get, set) of every tensor with a member axis: weights, targets, Adam moments and steps, temperature."""
+        out = []
+        for p in [*self.actor.parameters(), *self.qf.parameters(), *self.qf_target.parameters(), self.log_alpha]:
+            out.append((lambda p=p: p.data, lambda t, p=p: setattr(p, "data", t)))  # the same object: optimizers keep it
+        for o in (self.actor_opt, self.q_opt, self.alpha_opt):
+            if o is None:
+                continue
+            for moments in (o.exp_avg, o.exp_avg_sq):
+                for k in range(len(moments)):
+                    out.append((lambda m=moments, k=k: m[k], lambda t, m=moments, k=k: m.__setitem__(k, t)))
+            out.append((lambda o=o: o.steps, lambda t, o=o: setattr(o, "steps", t)))
+        return out
+
+    def set_active(self, members: Sequence[int]) -> None:
+        """Compute only ``members`` from now on; the others' networks and optimizer state are set aside, unchanged.
+
+        The training loop calls it whenever a run finishes, so a population's last members step at
+        their own cost, not at the cost of all M. A set-aside member keeps its buffer, generators and
+        counters, and :meth:`member_state_dict` still gives its whole state; made active again, it
+        continues exactly where it stopped. The slots follow the members' order.
+        """
+        new = sorted({int(i) for i in members})
+        if not new or new == self._held:  # an empty population computes nothing anyway: keep its tensors
+            return
+        if not all(0 <= i < self.members for i in new):
+            raise ValueError(f"set_active: members must be in 0..{self.members - 1}, got {new}")
+        for i in self._held:
+            if i not in new:
+                self._parked[i] = self._net_state(self._slot[i])
+        back = [i for i in new if i not in self._slot]
+        src = torch.as_tensor([self._slot.get(i, 0) for i in new], dtype=torch.long, device=self.device)
+        for get, put in self._stacked():  # slot 0's tensors stand in for members coming back, then are overwritten
+            put(get().index_select(0, src))
+        self._held, self._slot = new, {i: s for s, i in enumerate(new)}
+        self._all = torch.ones(len(new), dtype=torch.bool, device=self.device)
+        for i in back:
+            self._load_net(self._slot[i], self._parked.pop(i))
+
+    @property
+    def active(self) -> list[int]:
+        """The members whose networks are computed (:meth:`set_active`; at first all)."""
+        return list(self._held)
+
     # -- one member in the one-learner layout
 
-    def member_state_dict(self, i: int) -> dict[str, Any]:
-        """Member ``i``'s state exactly as :meth:`SAC.state_dict` lays it out (loadable into a ``SAC``)."""
+    def _net_state(self, s: int) -> dict[str, Any]:
+        """Slot ``s``'s networks, optimizer states and temperature in :meth:`SAC.state_dict`'s layout (copies)."""
         sa = self.actor
         actor_params = list(sa.parameters())
 
         def opt(o: Adam, actor: bool) -> dict[str, Any]:
-            pick = (lambda ts: sa.member_tensors(ts, i)) if actor else (lambda ts: [t[i].clone() for t in ts])
-            return {"exp_avg": pick(o.exp_avg), "exp_avg_sq": pick(o.exp_avg_sq), "steps": o.steps[i].clone(),
+            pick = (lambda ts: sa.member_tensors(ts, s)) if actor else (lambda ts: [t[s].clone() for t in ts])
+            return {"exp_avg": pick(o.exp_avg), "exp_avg_sq": pick(o.exp_avg_sq), "steps": o.steps[s].clone(),
                     "lr": o.lr, "betas": list(o.betas), "eps": o.eps}
 
-        twin = lambda m: {k: v[i].detach().clone() for k, v in m.state_dict().items()}  # noqa: E731
+        twin = lambda m: {k: v[s].detach().clone() for k, v in m.state_dict().items()}  # noqa: E731
         return {
-            "actor": dict(zip(self._actor_keys, sa.member_tensors([p.detach() for p in actor_params], i), strict=True)),
+            "actor": dict(zip(self._actor_keys, sa.member_tensors([p.detach() for p in actor_params], s), strict=True)),
             "qf": twin(self.qf), "qf_target": twin(self.qf_target),
             "actor_opt": opt(self.actor_opt, True), "q_opt": opt(self.q_opt, False),
             "alpha_opt": opt(self.alpha_opt, False) if self.alpha_opt is not None else {},
-            "log_alpha": self.log_alpha.detach()[i].clone(),
-            "buffer": self.buffers[i].state_dict(),
-            "generator": self.generators[i].get_state(),
-            "np_rng": _np_rng_state(self.np_rngs[i]),
-            "num_updates": self._member_updates[i],
+            "log_alpha": self.log_alpha.detach()[s].clone(),
         }
 
-    def load_member_state_dict(self, i: int, d: dict[str, Any]) -> None:
-        """Write a one-learner state (from :meth:`member_state_dict` or :meth:`SAC.state_dict`) into member ``i``."""
+    def _load_net(self, s: int, d: dict[str, Any]) -> None:
+        """Write the networks, optimizer states and temperature of a one-learner state ``d`` into slot ``s``."""
         sa = self.actor
         with torch.no_grad():
-            sa.set_member_tensors(list(sa.parameters()), i, [d["actor"][k] for k in self._actor_keys])
+            sa.set_member_tensors(list(sa.parameters()), s, [d["actor"][k] for k in self._actor_keys])
             for mod, key in ((self.qf, "qf"), (self.qf_target, "qf_target")):
                 for name, t in mod.state_dict().items():
-                    t[i].copy_(d[key][name])
+                    t[s].copy_(d[key][name])
             for o, key, actor in ((self.actor_opt, "actor_opt", True), (self.q_opt, "q_opt", False),
                                   (self.alpha_opt, "alpha_opt", False)):
                 if o is None:
                     continue
                 for mine, theirs in ((o.exp_avg, d[key]["exp_avg"]), (o.exp_avg_sq, d[key]["exp_avg_sq"])):
                     if actor:
-                        sa.set_member_tensors(mine, i, theirs)
+                        sa.set_member_tensors(mine, s, theirs)
                     else:
-                        for t, s in zip(mine, theirs, strict=True):
-                            t[i].copy_(s)
-                o.steps[i] = d[key]["steps"]
-            self.log_alpha[i] = d["log_alpha"]
+                        for t, src in zip(mine, theirs, strict=True):
+                            t[s].copy_(src)
+                o.steps[s] = d[key]["steps"]
+            self.log_alpha[s] = d["log_alpha"]
+
+    def member_state_dict(self, i: int) -> dict[str, Any]:
+        """Member ``i``'s state exactly as :meth:`SAC.state_dict` lays it out (loadable into a ``SAC``)."""
+        net = _clone_tree(self._parked[i]) if i in self._parked else self._net_state(self._slot[i])
+        return {**net, "buffer": self.buffers[i].state_dict(), "generator": self.generators[i].get_state(),
+                "np_rng": _np_rng_state(self.np_rngs[i]), "num_updates": self._member_updates[i]}
+
+    def load_member_state_dict(self, i: int, d: dict[str, Any]) -> None:
+        """Write a one-learner state (from :meth:`member_state_dict` or :meth:`SAC.state_dict`) into member ``i``."""
+        if i in self._parked:
+            self._parked[i] = _clone_tree({k: d[k] for k in self._parked[i]})
+        else:
+            self._load_net(self._slot[i], d)
         self.buffers[i].load_state_dict(d["buffer"])
         self.generators[i].set_state(d["generator"].cpu())
         _np_rng_load(self.np_rngs[i], d["np_rng"])
