@@ -8,6 +8,8 @@ device: auto       # auto | cpu | cuda   (auto = cuda when a GPU is visible)
 compile: true      # torch.compile the SAC update (faster; the same numbers as eager up to float rounding)
 
 pretrain:          # DIAYN on the source env hc (paper Sec. 3, Eq. 1-2)
+  source: diayn          # diayn: train the skills here | authors: import the authors' six published skills
+                         # (data/authors/ActorCritic.6000.pt; seconds; the keys below but n_skills do not apply)
   n_skills: 6            # |Z|, primitive skills (paper: 6)
   steps: 400000          # env steps of DIAYN training (README: skills against pretraining length)
   milestones: [50000, 100000, 200000, 300000]  # the skills are also measured here (reports/diayn_length.tsv)
@@ -57,13 +59,15 @@ distill:           # Eq. 8-9: independent-skill network by Gaussian KL
 
 transfer:          # Sec. 5-6: IST, PST, PSS and SAC on the target envs (Table 1, Fig. 7)
   env: hch               # hch | hca | hcu | all   (each family has three Table 1 levels, below)
-  methods: [ist, pst, pss, sac]
+  methods: [ist, pst, pss, sac]  # also: ist_published (IST composing the authors' published independent skills,
+                         # with pretrain.source: authors) and bias (IST with every skill action 0: clip(b) on all joints)
   seeds: [0]             # one training run per seed and level (paper: several)
   episodes: 20           # training episodes per run (paper: 1000; the study: 150). 20 keeps `dvc repro` under an hour
                          # on this CPU (no AMX): 40 would take an estimated 90 min (README)
   eval_episodes: 5       # deterministic episodes of the final policy (beyond the paper)
   max_steps: {ist: 500, pst: 500, pss: 1000, sac: 500}  # episode cap per method (the authors' code);
-                         # one integer sets all four. A run's budget is episodes x its cap env steps
+                         # one integer sets all. ist_published and bias take ist's unless named here.
+                         # A run's budget is episodes x its cap env steps
   hidden_sizes: [256, 256]
   lr: 0.001              # policy, Q and temperature learning rate (authors' code)
   gamma: 0.99
@@ -95,20 +99,6 @@ executor:          # where the transfer shards run. Not a stage param: it change
   object_store_memory: null  # bytes, for a local Ray only (null: Ray's default, 30 % of RAM); at least 78643200
   retries: 2             # ray: times a shard whose task was lost (a node died) is resubmitted, from its last checkpoint
   checkpoint_seconds: 60 # ray: the least seconds between two checkpoints a task sends back (0: every one written)
-
-study:             # the study (stages/study_unit.py, study/dvc.yaml): Table 1 with seeds and intervals. No default stage
-                   # tracks it; a unit trains as transfer would at the params above with these keys in place
-  seeds: [0, 1, 2]       # every unit's seeds (transfer.seeds)
-  episodes: 150          # training episodes a run (transfer.episodes)
-  arm_alpha: 0.5         # the temperature arm: the authors' fixed transfer.alpha, on arm_levels
-  arm_levels: [hch_d2.2_h0.3]  # the arm's levels by name (a unit a method and family, on these levels only)
-  threads: 1             # torch threads a unit trains with (transfer.threads): two units side by side fill a 2-core
-                         # CPU; a unit trains its runs (levels x seeds) as one population
-  by_level: [ist, pst, pss, sac]  # methods whose units train one population a level instead (transfer.shards = the
-                         # levels), each level written when done: a unit of one population (~2 h; PSS ~3.5 h) fits a
-                         # session badly, a level (25-60 min) packs both cores, and a fresh checkout resumes a unit at
-                         # its first level not yet in git. The HCH units of IST, PST, SAC and auto-ist-hca ran as one
-                         # population of 9 (their summaries: members 9, shards 1)
 
 envs:              # Table 1 levels: the geometry of each target family
   hch: {levels: [{d: 2.2, h: 0.3}, {d: 3.2, h: 0.3}, {d: 3.2, h: 0.35}]}   # finish line d, hurdle height h (m)

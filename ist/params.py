@@ -1,8 +1,9 @@
-"""Load and check params.yaml before any long work starts.
+"""Load and check params.yaml (and a study's params file) before any long work starts.
 
-Every stage calls :func:`load` first. A bad value raises :class:`ParamError` with a one-line
-message that names the key (``pretrain.n_skills``) and what it allows, so a typo fails in
-a second instead of after an hour of DIAYN, and no earlier output is touched.
+Every stage calls :func:`load` first (a study's stages and commands :func:`load_study`). A bad
+value raises :class:`ParamError` with a one-line message that names the key (``pretrain.n_skills``)
+and what it allows, so a typo fails in a second instead of after an hour of DIAYN, and no earlier
+output is touched.
 """
 
 from __future__ import annotations
@@ -103,7 +104,12 @@ def _n_components(key: str, v: Any) -> int | str:
     return _int(1)(key, v)
 
 
-METHODS = ("ist", "pst", "pss", "sac")
+METHODS = ("ist", "pst", "pss", "sac")  # the paper's four (Table 1; the study's grid)
+# Beyond the paper: IST composing the authors' published independent skills (pretrain.source: authors
+# only), and IST with every skill action 0 (clip(b) on all joints). Both are IST with other skills.
+EXTRA_METHODS = ("ist_published", "bias")
+ALL_METHODS = METHODS + EXTRA_METHODS
+SOURCES = ("diayn", "authors")  # pretrain.source: train DIAYN, or import the authors' six skills (data/authors)
 # What the DIAYN discriminator sees (the names of ist.diayn.DISC_FEATURES; kept literal here so that
 # checking params does not import torch: tests/test_params.py checks that the two agree).
 DISC_FEATURES = ("full", "qvel", "x_velocity")
@@ -118,28 +124,33 @@ MAX_BATCH_SIZE = 65_536
 
 def _methods(key: str, v: Any) -> list[str]:
     if not isinstance(v, list) or not v:
-        raise ParamError(f"{key} must be a non-empty list drawn from {', '.join(METHODS)}, got {v!r}")
+        raise ParamError(f"{key} must be a non-empty list drawn from {', '.join(ALL_METHODS)}, got {v!r}")
     for m in v:
-        if m not in METHODS:
-            raise ParamError(f"{key}: unknown method {m!r}; allowed: {', '.join(METHODS)}")
+        if m not in ALL_METHODS:
+            raise ParamError(f"{key}: unknown method {m!r}; allowed: {', '.join(ALL_METHODS)}")
     if len(set(v)) != len(v):
         raise ParamError(f"{key} lists a method twice: {v!r}")
     return v
 
 
 def _max_steps(key: str, v: Any) -> dict[str, int]:
-    """One episode cap for every method, or one per method; always returned as method -> int."""
-    allowed = f"an integer >= 1 (every method) or a mapping of exactly {', '.join(METHODS)} to integers >= 1"
+    """One episode cap for every method, or one per method; always returned as method -> int (all methods).
+
+    A mapping names the paper's four methods and may name the others, which default to ist's cap
+    (they are IST with other skills).
+    """
+    allowed = (f"an integer >= 1 (every method) or a mapping of {', '.join(METHODS)} (and optionally "
+               f"{', '.join(EXTRA_METHODS)}) to integers >= 1")
     if isinstance(v, dict):
-        if set(v) != set(METHODS):
+        if not set(METHODS) <= set(v) <= set(ALL_METHODS):
             raise ParamError(f"{key} must be {allowed}, got {v!r}")
-        for m in METHODS:
+        for m in v:
             if isinstance(v[m], bool) or not isinstance(v[m], int) or v[m] < 1:
                 raise ParamError(f"{key}.{m} must be an integer >= 1, got {v[m]!r}")
-        return {m: v[m] for m in METHODS}
+        return {m: v.get(m, v["ist"]) for m in ALL_METHODS}
     if isinstance(v, bool) or not isinstance(v, int) or v < 1:
         raise ParamError(f"{key} must be {allowed}, got {v!r}")
-    return {m: v for m in METHODS}
+    return {m: v for m in ALL_METHODS}
 
 
 def _milestones(key: str, v: Any) -> list[int]:
@@ -172,8 +183,8 @@ def _method_subset(key: str, v: Any) -> list[str]:
 def _level_names(key: str, v: Any) -> list[str]:
     """A non-empty list of distinct level names (study.arm_levels).
 
-    Not checked against ``envs`` here, so that a transfer experiment may change the levels without
-    touching the study: :func:`ist.study.plan.units` refuses an arm level that envs lacks.
+    Not checked against ``envs`` here: :func:`ist.study.plan.units` refuses an arm level that the
+    study's envs lack.
     """
     if not isinstance(v, list) or not v or any(not isinstance(n, str) for n in v) or len(set(v)) != len(v):
         raise ParamError(f"{key} must be a non-empty list of distinct level names such as hch_d2.2_h0.3, got {v!r}")
@@ -213,6 +224,7 @@ SCHEMA: dict[str, Any] = {
     "device": _choice("auto", "cpu", "cuda"),
     "compile": _bool,
     "pretrain": {
+        "source": _choice(*SOURCES),
         "n_skills": _int(2),
         "steps": _int(1),
         "milestones": _milestones,
@@ -288,7 +300,16 @@ SCHEMA: dict[str, Any] = {
         "retries": _int(0),
         "checkpoint_seconds": _float(0),
     },
-    "study": {  # the study's units (ist.study.plan, stages/study_unit.py); no stage of dvc.yaml tracks it
+    "envs": None,  # checked by _check_envs against ist.envs.validate_geometry
+}
+
+#: A study's own params file (``study/params.yaml``, ist.study.Study.params): everything its units train
+#: with, apart from params.yaml so that no experiment on the default pipeline moves a study. It holds
+#: these groups of SCHEMA at the values its units ran at, and the study's own group.
+STUDY_GROUPS = ("seed", "device", "compile", "transfer", "envs")
+STUDY_SCHEMA: dict[str, Any] = {
+    **{k: SCHEMA[k] for k in STUDY_GROUPS},
+    "study": {  # the study's units (ist.study.plan, `ist study train`)
         "seeds": _seeds,
         "episodes": _int(1),
         "arm_alpha": _float(0, lo_open=True),
@@ -296,7 +317,6 @@ SCHEMA: dict[str, Any] = {
         "threads": _int(1),
         "by_level": _method_subset,  # methods whose units train one population a level (ist.study.plan.Unit)
     },
-    "envs": None,  # checked by _check_envs against ist.envs.validate_geometry
 }
 
 
@@ -341,26 +361,31 @@ def _check_envs(values: Any) -> dict:
     return out
 
 
-def validate(params: dict) -> dict:
-    """Check a whole params dict (as read from params.yaml) and return a normalised copy."""
+def validate(params: dict, schema: dict[str, Any] | None = None, what: str = "params.yaml") -> dict:
+    """Check a whole params dict (as read from params.yaml) and return a normalised copy.
+
+    ``schema``: :data:`SCHEMA` (params.yaml, the default) or :data:`STUDY_SCHEMA` (a study's params
+    file, :func:`load_study`); ``what`` names the file in the messages.
+    """
+    schema = SCHEMA if schema is None else schema
     if not isinstance(params, dict):
-        raise ParamError(f"params.yaml must be a mapping, got {type(params).__name__}")
+        raise ParamError(f"{what} must be a mapping, got {type(params).__name__}")
     params = copy.deepcopy(params)
     out: dict[str, Any] = {}
     for key, v in params.items():
-        if key not in SCHEMA:
-            raise ParamError(f"{key} is not a known top-level key; allowed: {', '.join(SCHEMA)}")
-        rule = SCHEMA[key]
+        if key not in schema:
+            raise ParamError(f"{key} is not a known top-level key of {what}; allowed: {', '.join(schema)}")
+        rule = schema[key]
         if key == "envs":
             out[key] = _check_envs(v)
         elif isinstance(rule, dict):
             out[key] = _check_section(key, rule, v)
         else:
             out[key] = rule(key, v)
-    missing = [k for k in SCHEMA if k not in params]
+    missing = [k for k in schema if k not in params]
     if missing:
-        raise ParamError(f"params.yaml is missing {', '.join(missing)}")
-    if isinstance(out["ica"]["n_components"], int) and out["ica"]["n_components"] > out["pretrain"]["n_skills"]:
+        raise ParamError(f"{what} is missing {', '.join(missing)}")
+    if "ica" in out and isinstance(out["ica"]["n_components"], int) and out["ica"]["n_components"] > out["pretrain"]["n_skills"]:
         raise ParamError(
             f"ica.n_components must be 'auto' or an integer in [1, pretrain.n_skills={out['pretrain']['n_skills']}], "
             f"got {out['ica']['n_components']}"
@@ -370,25 +395,24 @@ def validate(params: dict) -> dict:
 
 
 def _check_across(out: dict) -> None:
-    """Rules between keys: a batch fits in its buffer, and a run's budget reaches learning_starts."""
+    """Rules between keys: a batch fits in its buffer, and a run's budget reaches learning_starts.
+
+    A study's params file has no pretrain or distill group: their rules apply where they are."""
     for group in ("pretrain", "transfer"):
+        if group not in out:
+            continue
         g = out[group]
         if g["batch_size"] > g["buffer_size"]:
             raise ParamError(f"{group}.batch_size must be <= {group}.buffer_size={g['buffer_size']} "
                              f"(a batch is drawn from the buffer), got {g['batch_size']}")
-    pre = out["pretrain"]
-    if pre["steps"] <= pre["learning_starts"]:  # SAC updates once step > learning_starts
-        raise ParamError(f"pretrain.steps must be an integer > pretrain.learning_starts={pre['learning_starts']} "
-                         f"(DIAYN makes no update before that many steps), got {pre['steps']}")
-    for m in pre["milestones"]:  # one at pretrain.steps is the final measurement itself
-        if m > pre["steps"]:
-            raise ParamError(f"pretrain.milestones must not exceed pretrain.steps={pre['steps']} "
-                             f"(training ends there: the milestone would never be measured), got {m}")
-        if m % pre["episode_steps"]:
-            raise ParamError(f"pretrain.milestones must be multiples of pretrain.episode_steps={pre['episode_steps']} "
-                             f"(a milestone ends an episode), got {m}")
-    d = out["distill"]
-    if d["val_fraction"] + d["test_fraction"] >= 1.0:
+    if "pretrain" in out:
+        _check_pretrain(out["pretrain"])
+        if "ist_published" in out["transfer"]["methods"] and out["pretrain"]["source"] != "authors":
+            raise ParamError("transfer.methods: ist_published composes the authors' published independent skills "
+                             "and needs pretrain.source: authors (their primitive skills' key states bound its "
+                             f"inputs), got pretrain.source: {out['pretrain']['source']}")
+    d = out.get("distill")
+    if d is not None and d["val_fraction"] + d["test_fraction"] >= 1.0:
         raise ParamError(f"distill.val_fraction + distill.test_fraction must be < 1 (the rest trains), got "
                          f"{d['val_fraction']} + {d['test_fraction']}")
     tp = out["transfer"]
@@ -407,13 +431,36 @@ def _check_across(out: dict) -> None:
             f"{len(tp['seeds'])} seeds = {runs} runs a method, at least one run a shard), got {tp['shards']}")
 
 
-def load(path: str | Path = "params.yaml") -> dict:
+def _check_pretrain(pre: dict) -> None:
+    if pre["source"] == "authors":
+        if pre["n_skills"] != 6:
+            raise ParamError(f"pretrain.n_skills must be 6 with pretrain.source: authors (their checkpoint holds six "
+                             f"skills), got {pre['n_skills']}")
+        return  # imported, not trained: DIAYN's training keys do not apply
+    if pre["steps"] <= pre["learning_starts"]:  # SAC updates once step > learning_starts
+        raise ParamError(f"pretrain.steps must be an integer > pretrain.learning_starts={pre['learning_starts']} "
+                         f"(DIAYN makes no update before that many steps), got {pre['steps']}")
+    for m in pre["milestones"]:  # one at pretrain.steps is the final measurement itself
+        if m > pre["steps"]:
+            raise ParamError(f"pretrain.milestones must not exceed pretrain.steps={pre['steps']} "
+                             f"(training ends there: the milestone would never be measured), got {m}")
+        if m % pre["episode_steps"]:
+            raise ParamError(f"pretrain.milestones must be multiples of pretrain.episode_steps={pre['episode_steps']} "
+                             f"(a milestone ends an episode), got {m}")
+
+
+def load(path: str | Path = "params.yaml", schema: dict[str, Any] | None = None) -> dict:
     """Read params.yaml and validate it; raises :class:`ParamError` naming the bad key."""
     path = Path(path)
     if not path.exists():
         raise ParamError(f"{path} not found: run from the project root (where dvc.yaml is)")
     with open(path) as f:
-        return validate(yaml.safe_load(f))
+        return validate(yaml.safe_load(f), schema, what=str(path) if schema is not None else "params.yaml")
+
+
+def load_study(path: str | Path = "study/params.yaml") -> dict:
+    """Read a study's params file (:data:`STUDY_SCHEMA`) and validate it; never reads params.yaml."""
+    return load(path, STUDY_SCHEMA)
 
 
 def families(params: dict) -> list[str]:

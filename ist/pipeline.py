@@ -43,21 +43,28 @@ def checkpoint_path(stage: str, *key: Any) -> Path:
 
 
 def require(path: str | Path, stage: str) -> Path:
-    """Fail with the stage to run when an upstream output is missing."""
+    """Fail with what writes it when an upstream output is missing.
+
+    ``stage``: the DVC stage that writes ``path`` (``distill_skills``), or the command that does (a
+    name with a space: ``ist study inputs``).
+    """
     path = Path(path)
     if not path.exists():
+        if " " in stage:
+            raise SystemExit(f"error: {path} is missing: write it first (`{stage}`)")
         raise SystemExit(f"error: {path} is missing: run the upstream stage first (`dvc repro {stage}`)")
     return path
 
 
-def run_stage(main, *args) -> None:
-    """Run a stage's ``main``; a bad parameter ends it with one line naming the key (exit 2)."""
+def run_stage(main, *args):
+    """Run a stage's (or a command's) ``main`` and return what it returns; a bad parameter ends it with
+    one line naming the key (exit 2)."""
     import sys
 
     from ist.params import ParamError
 
     try:
-        main(*args)
+        return main(*args)
     except ParamError as e:
         print(f"error: {e}", file=sys.stderr)
         sys.exit(2)

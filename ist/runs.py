@@ -1,6 +1,6 @@
 """A method's transfer runs as the stages train and write them: the plan, its shards, the run directories.
 
-``stages/transfer.py`` (the default pipeline) and ``stages/study_unit.py`` (the study) both go
+``stages/transfer.py`` (the default pipeline) and ``ist study train`` (ist.study.train) both go
 through here, so a study unit trains and writes its runs exactly as the transfer stage would at
 the same params: one ``(family, geometry, seed)`` a run, split into ``transfer.shards``
 populations (:func:`ist.executor.shard_jobs`), and one directory a run::
@@ -20,15 +20,20 @@ from typing import Any
 
 from ist import executor, pipeline, transfer
 from ist.io import write_json, write_tsv
-from ist.params import level_name, target_levels
+from ist.params import ParamError, level_name, target_levels
 
 # what a skill method reads: (file whose digest keys the checkpoint, the stage that makes it), and its directories
 UPSTREAM = {"ist": ("data/skills/skills.pt", "distill_skills"), "pst": ("data/diayn/policy.pt", "pretrain_diayn"),
             "pss": ("data/diayn/policy.pt", "pretrain_diayn")}
 DIRS = {"ist": {"skills_dir": "data/skills"}, "pst": {"diayn_dir": "data/diayn"}, "pss": {"diayn_dir": "data/diayn"}}
 KEY_STATES = ("data/collect/data.npz", "collect_states_actions")
-# the study's own copies (ist.study.inputs): IST's skills, and the key states' bound in place of the key states
-STUDY_SKILLS, STUDY_BOUND = "skills.pt", "key_states_bound.json"
+# ist_published composes the authors' published skills, shipped in the repository (data/authors)
+UPSTREAM["ist_published"] = ("data/authors/IcaNet.115.pt", "git checkout (data/authors ships with the repository)")
+BOUNDED = ("ist", "pst", "pss", "ist_published")  # the methods whose skills read the key states' input bound
+# the study's own copies (ist.study.inputs): IST's skills, the key states' bound in place of the key states, and
+# the primitive skills (a directory as data/diayn); and what writes them
+STUDY_SKILLS, STUDY_BOUND, STUDY_DIAYN = "skills.pt", "key_states_bound.json", "diayn"
+STUDY_INPUTS_CMD = "ist study inputs"
 
 Plan = list[tuple[str, dict, int]]
 
@@ -48,8 +53,9 @@ def method_jobs(method: str, params: dict, stage: str = "transfer",
     skills or key states never resume an old checkpoint). Fails with the stage to run when an
     upstream output is missing.
 
-    ``inputs_dir`` (the study's: ist.study.inputs) replaces the pipeline's derived inputs: IST's skills
-    are its ``skills.pt`` and every skill method's input bound its ``key_states_bound.json``
+    ``inputs_dir`` (the study's: ist.study.inputs) replaces the pipeline's inputs: IST's skills are its
+    ``skills.pt``, PST's and PSS's its ``diayn/`` (a byte-for-byte copy of data/diayn's policy, so the
+    same checkpoint key), and every skill method's input bound its ``key_states_bound.json``
     (:func:`ist.transfer.state_bound_record` of the key states), the same bound, bit for bit, as the
     key states it was written from give.
     """
@@ -58,23 +64,38 @@ def method_jobs(method: str, params: dict, stage: str = "transfer",
     upstream_file = UPSTREAM.get(method)
     if inputs_dir is not None and method == "ist":
         dirs["skills_dir"] = str(inputs_dir)
-        upstream_file = (Path(inputs_dir) / STUDY_SKILLS, "ist.study.inputs")
+        upstream_file = (Path(inputs_dir) / STUDY_SKILLS, STUDY_INPUTS_CMD)
+    if inputs_dir is not None and "diayn_dir" in dirs:  # PST, PSS: the study's copy of the primitive skills
+        dirs["diayn_dir"] = str(Path(inputs_dir) / STUDY_DIAYN)
+        upstream_file = (Path(inputs_dir) / STUDY_DIAYN / "policy.pt", STUDY_INPUTS_CMD)
     upstream = ""
     if upstream_file:
         upstream = hashlib.md5(pipeline.require(*upstream_file).read_bytes()).hexdigest()
     kwargs: dict[str, Any] = {"device": params["device"], "compile": params["compile"]}
-    if method in DIRS:  # the skills' input bound, from the key states S~ (picklable: it travels to Ray tasks)
+    if method == "bias":  # IST's |Z^| skills, every action 0: no skills to read, no inputs to bound
+        kwargs["bias_skills"] = bias_skills(params)
+    if method in BOUNDED:  # the skills' input bound, from the key states S~ (picklable: it travels to Ray tasks)
         if inputs_dir is None:
             states = pipeline.require(*KEY_STATES)
             kwargs["inputs"] = transfer.source_state_bound(states, tp["input_clip"])
         else:
-            states = pipeline.require(Path(inputs_dir) / STUDY_BOUND, "ist.study.inputs")
+            states = pipeline.require(Path(inputs_dir) / STUDY_BOUND, STUDY_INPUTS_CMD)
             kwargs["inputs"] = transfer.stored_state_bound(json.loads(states.read_text()), tp["input_clip"])
         upstream += hashlib.md5(states.read_bytes()).hexdigest()
     runs = plan(params)
     jobs = executor.shard_jobs(method, runs, tp, dirs=dirs, kwargs=kwargs,
                                checkpoint=lambda part: pipeline.checkpoint_path(stage, method, part, tp, upstream))
     return runs, jobs
+
+
+def bias_skills(params: dict) -> int:
+    """How many zero skills ``bias`` composes: IST's |Z^| (``ica.n_components``; 3, the paper's, in a study)."""
+    n = params.get("ica", {}).get("n_components", 3)
+    if not isinstance(n, int):
+        raise ParamError("transfer.methods: bias copies IST's output [alpha_1..alpha_k, b], and with "
+                                  "ica.n_components: auto k is known only after pca_fastica: set ica.n_components "
+                                  "to an integer")
+    return n
 
 
 def write_run(run_dir: str | Path, method: str, family: str, geometry: dict, seed: int, result: dict[str, Any],

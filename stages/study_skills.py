@@ -2,11 +2,12 @@
 
 Where a method never succeeds, this is the first measured cause to look at: how far each skill it
 combines gets on its own, and whether any succeeds (ist/study/skills_alone.py says how), on the
-study's skills (study/inputs).
+study's skills (its inputs: study/inputs, the primitive skills in study/inputs/diayn) at its params
+file (study/params.yaml).
 
 Output: reports/study/skills_alone.csv (one row a skill set x skill x level) and skills_alone.md.
 
-    python stages/study_skills.py [--episodes 3]
+    python stages/study_skills.py [--study first] [--episodes 3]
 """
 
 import argparse
@@ -16,25 +17,26 @@ import pandas as pd
 
 from ist import pipeline
 from ist.io import write_text
-from ist.params import load
 from ist.report import FAMILY_LABELS, level_label
 from ist.study import inputs
 from ist.study import skills_alone as sa
+from ist.study.studies import FIRST, Study, get
 
 
-def main(episodes: int = 3) -> None:
-    params = load()
-    pipeline.require("data/diayn/policy.pt", "pretrain_diayn")
-    inputs.require(what="skills_alone: ")
-    rows = sa.skills_alone(params, episodes=episodes)
+def main(st: Study = FIRST, episodes: int = 3) -> None:
+    params = st.load_params()
+    inputs.require(st.inputs, what="skills_alone: ")
+    rows = sa.skills_alone(params, inputs_dir=st.inputs, episodes=episodes)
     labels = {r["level"]: f"{FAMILY_LABELS[r['family']]} {level_label(r['geometry'])}" for r in rows}
-    write_text("reports/study/skills_alone.csv", pd.DataFrame(rows, columns=sa.COLUMNS).to_csv(index=False,
-                                                                                              float_format="%.4g"))
-    write_text("reports/study/skills_alone.md", sa.skills_alone_markdown(rows, labels))
+    write_text(st.reports / "skills_alone.csv", pd.DataFrame(rows, columns=sa.COLUMNS).to_csv(index=False,
+                                                                                             float_format="%.4g"))
+    write_text(st.reports / "skills_alone.md", sa.skills_alone_markdown(rows, labels))
     print(sa.skills_alone_markdown(rows, labels))
 
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--study", default="first", help="which study (ist.study.STUDIES; default first)")
     ap.add_argument("--episodes", type=int, default=3, help="sampled episodes a skill and level (default 3)")
-    pipeline.run_stage(main, ap.parse_args(sys.argv[1:]).episodes)
+    a = ap.parse_args(sys.argv[1:])
+    pipeline.run_stage(lambda: main(get(a.study), a.episodes))

@@ -1,6 +1,7 @@
-"""Stage study_tables: the study's Table 1 with intervals, beside the paper; Fig. 7, success over training, Fig. 8.
+"""Stage tables of study/dvc.yaml: the study's Table 1 with intervals, beside the paper; Fig. 7, success over training, Fig. 8.
 
-Reads the study runs root (default study/runs; layout in ist/study.py) and writes
+Reads the study's runs (study/runs; layout in ist/study/__init__.py) at its params file (study/params.yaml) and
+writes into its reports
   reports/study/table.csv      one row per method x level x temperature (DESIGN.md's contract)
   reports/study/differences.csv  IST minus each other method per level x temperature, with its 95 % interval
   reports/study/temperature.csv  each method at the arm's fixed alpha minus itself at auto, per arm level, with its interval
@@ -9,11 +10,11 @@ Reads the study runs root (default study/runs; layout in ist/study.py) and write
   reports/study/metrics.json   flat: <alpha>.<method>.<level>.{success_rate,ci_low,ci_high,mean_return,seeds,episodes}
   reports/study/figures/       return_<alpha>_<family>.png (Fig. 7), success_<alpha>_<family>.png,
                                ist_<level>.{png,gif} (Fig. 8, where the policy exists, on the study's skills
-                               and key states' bound, study/inputs; those drawn before are kept, not redrawn,
-                               with --no-frames)
-Units not in the root yet are skipped, and table.md says which.
+                               and key states' bound, study/inputs; only those not drawn before: the ones
+                               there are kept, and with --no-frames none is drawn)
+Units not in the runs yet are skipped, and table.md says which.
 
-    python stages/study_tables.py [--root study/runs] [--out reports/study] [--params params.yaml] [--no-frames]
+    python stages/study_tables.py [--study first] [--no-frames] [--n-boot 10000]
 """
 
 from __future__ import annotations
@@ -25,14 +26,14 @@ from pathlib import Path
 
 from ist import pipeline, study
 from ist.io import write_json, write_text
-from ist.params import FAMILIES, METHODS, load
+from ist.params import FAMILIES, METHODS
+from ist.study.studies import FIRST, Study, get
 
 
-def main(root: str | Path = "study/runs", out: str | Path = "reports/study", params_path: str | Path = "params.yaml",
-         frames: bool = True, n_boot: int = study.N_BOOT, inputs_dir: str | Path = "study/inputs") -> None:
-    """``inputs_dir``: the skills and key states' bound the IST policies trained on (Fig. 8 draws them there)."""
-    params = load(params_path)
-    out = Path(out)
+def main(st: Study = FIRST, frames: bool = True, n_boot: int = study.N_BOOT) -> None:
+    """``st``'s reports from its runs; Fig. 8 draws on its inputs (the skills the IST policies trained on)."""
+    params = st.load_params()
+    out, root = Path(st.reports), st.runs
     levels = study.study_levels(params)
     expected = study.units(params)
     runs = study.load_runs(root)
@@ -64,7 +65,8 @@ def main(root: str | Path = "study/runs", out: str | Path = "reports/study", par
                 study.plot_curves(runs, fam_levels, fig / ret_png, kind="return", alpha=alpha)
                 study.plot_curves(runs, fam_levels, fig / succ_png, kind="success", alpha=alpha)
         if frames:
-            notes = study.render_ist_frames(runs, params, fig, inputs_dir=inputs_dir)
+            # only the frames not drawn before: a replay on another CPU would draw another episode
+            notes = study.render_ist_frames(runs, params, fig, inputs_dir=st.inputs, keep_dir=out / "figures")
         else:  # the frames drawn before stay: the figures directory is swapped in whole
             kept = [shutil.copy2(f, fig) for f in sorted((out / "figures").glob("ist_*"))
                     if f.suffix in (".png", ".gif")]
@@ -78,13 +80,11 @@ def main(root: str | Path = "study/runs", out: str | Path = "reports/study", par
 
 def cli(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--root", default="study/runs", help="the study runs root (default study/runs)")
-    ap.add_argument("--out", default="reports/study", help="where the reports go (default reports/study)")
-    ap.add_argument("--params", default="params.yaml")
+    ap.add_argument("--study", default="first", help="which study (ist.study.STUDIES; default first)")
     ap.add_argument("--no-frames", action="store_true", help="do not render Fig. 8 (the IST policy's frames)")
     ap.add_argument("--n-boot", type=int, default=study.N_BOOT, help="bootstrap draws (default 10000)")
     a = ap.parse_args(argv)
-    pipeline.run_stage(main, a.root, a.out, a.params, not a.no_frames, a.n_boot)
+    pipeline.run_stage(lambda: main(get(a.study), not a.no_frames, a.n_boot))
 
 
 if __name__ == "__main__":

@@ -6,17 +6,21 @@ What is checked, in README.md and every docs/*.md:
   same command, to params.yaml and must pass ``ist.params.validate`` (a placeholder value such as
   ``N`` only needs its key to exist);
 * every params key in backticks (``transfer.episodes``, ``executor.num_cpus: auto``) whose first part
-  is a params group is a key of ``ist.params.SCHEMA``;
+  is a params group is a key of ``ist.params.SCHEMA`` or, for a study's keys (``study.seeds``), of
+  ``ist.params.STUDY_SCHEMA`` (a study's params file);
 * every repository path in backticks, in a code block or in a markdown link exists (``<x>`` and
   ``*`` match anything, ``{a,b}`` expands); a ``#anchor`` into a markdown page names one of its
   headings; a ``path::test_name`` names a function of that file; paths that stages generate are
   allowed by :data:`GENERATED`;
+* every ``ist ...`` command (in a code block or span) names a subcommand of ``ist.cli.COMMANDS`` (or a
+  group of them, ``ist study``), and each ``--option`` it gives is one of that subcommand's;
 * every page of docs/ is linked from the README, every page says first what it is for, and the
   README is at most :data:`MAX_README_LINES` lines.
 """
 
 from __future__ import annotations
 
+import argparse
 import copy
 import glob
 import re
@@ -35,10 +39,10 @@ MAX_README_LINES = 220
 # Paths the docs may name that are not in a fresh clone: each is written by a command the docs give.
 GENERATED = {
     "data/": "DVC stage outputs (only data/diayn is in git); `dvc repro` writes the rest",
-    "study/": "the study's runs and study/dvc.yaml, written by stages/study_unit.py",
-    "reports/study/": "the study's tables and figures, written by stages/study_tables.py",
+    "study/": "the study's runs and inputs, written by `ist study train` and `ist study inputs`",
+    "reports/study/": "the study's tables and figures, written by study/dvc.yaml's stages and `ist study reach`",
     "dvc_plots/": "written by `dvc plots show` / `dvc plots diff`",
-    "reports/compare.": "your runs beside the study's, written by `python stages/study_compare.py --out`",
+    "reports/compare.": "your runs beside the study's, written by `ist study compare --out`",
     ".venv/": "the virtual environment .ci/install creates",
 }
 # Keys the docs name as removed: they must not come back into SCHEMA unnoticed.
@@ -46,7 +50,8 @@ REMOVED_KEYS = {"distill.input_clip": "replaced by transfer.input_clip"}
 # Tokens that look like paths and are not: Gymnasium ids of the target envs.
 NOT_PATHS = re.compile(r"^ist/HalfCheetah\w+-v\d+$")
 EXTENSIONS = ("py", "md", "yaml", "yml", "lock", "toml", "json", "tsv", "csv", "png", "gif", "pt", "npz", "txt")
-GROUPS = [k for k, v in ist_params.SCHEMA.items() if isinstance(v, dict) or k == "envs"]
+SCHEMAS = (ist_params.SCHEMA, ist_params.STUDY_SCHEMA)  # params.yaml's keys, and a study's params file's
+GROUPS = list(dict.fromkeys(k for schema in SCHEMAS for k, v in schema.items() if isinstance(v, dict) or k == "envs"))
 PLACEHOLDER = re.compile(r"^(?:[A-Z]|[A-Z_]+|<[^>]*>|\.\.\.|…)$")
 
 FENCE = re.compile(r"^```[^\n]*\n(.*?)^```", re.S | re.M)
@@ -125,12 +130,16 @@ def check_set_params(text: str, base: dict) -> list[str]:
 
 
 def schema_has(key: str) -> bool:
-    """``key`` (dotted) names a params key: a group's key, an ``envs.<family>.levels``, a ``max_steps.<method>``."""
+    """``key`` (dotted) names a params key (of params.yaml or of a study's params file): a group's key, an
+    ``envs.<family>.levels``, a ``max_steps.<method>``."""
     parts = key.split(".")
     if parts[0] == "envs":
         return len(parts) <= 3 and (len(parts) == 1 or parts[1] in ist_params.FAMILIES) \
             and (len(parts) < 3 or parts[2] == "levels")
-    node = ist_params.SCHEMA
+    return any(_schema_has(schema, parts) for schema in SCHEMAS)
+
+
+def _schema_has(node, parts: list[str]) -> bool:
     for i, part in enumerate(parts):
         if not isinstance(node, dict) or part not in node:
             return (i == 2 and parts[1] == "max_steps" and part in ist_params.METHODS) and len(parts) == 3
@@ -226,6 +235,31 @@ def check_paths(text: str, md: Path) -> list[str]:
     return problems
 
 
+def check_ist_commands(text: str) -> list[str]:
+    """Every ``ist <words> [--options]`` names a subcommand (or a group of them) and only options it has."""
+    from ist import cli
+
+    leaves = {tuple(w.split()): args for w, _, args, _ in cli.COMMANDS}
+    problems = []
+    for cmd in commands(text):
+        toks = [t.strip("[]") for t in cmd.split()]
+        if len(toks) < 2 or toks[0] != "ist":
+            continue  # not the command (`ist`, `ist/runs.py`, `ist.study`)
+        words = tuple(t for t in toks[1:] if not t.startswith("-"))
+        leaf = next((w for w in sorted(leaves, key=len, reverse=True) if words[:len(w)] == w), None)
+        if leaf is None:
+            if not any(w[:len(words)] == words for w in leaves) or not words:  # `ist study`: a group is fine
+                if toks[1:] != ["--help"]:
+                    problems.append(f"`{cmd.strip()}`: not an ist subcommand ({', '.join(' '.join(w) for w in leaves)})")
+            continue
+        p = argparse.ArgumentParser(add_help=True)
+        leaves[leaf](p)
+        opts = {o for a in p._actions for o in a.option_strings}
+        problems += [f"`{cmd.strip()}`: ist {' '.join(leaf)} has no option {t.split('=')[0]}"
+                     for t in toks if t.startswith("-") and t.split("=")[0] not in opts]
+    return problems
+
+
 def check_index(readme_text: str, pages: list[Path]) -> list[str]:
     _, _, prose = split_code(readme_text)
     linked = {(ROOT / t.split("#")[0]).resolve() for t in LINK.findall(prose) if not re.match(r"^[a-z]+:", t)}
@@ -263,6 +297,11 @@ def test_every_path_and_link_exists(page: Path):
     assert check_paths(page.read_text(), page) == []
 
 
+@pytest.mark.parametrize("page", PAGES, ids=IDS)
+def test_every_ist_command_named_exists(page: Path):
+    assert check_ist_commands(page.read_text()) == []
+
+
 def test_every_docs_page_is_linked_from_the_readme():
     assert check_index(README.read_text(), DOCS) == []
 
@@ -287,25 +326,31 @@ def test_the_checks_catch_what_they_are_for(base_params: dict, tmp_path: Path):
     bad = (
         "Run `dvc exp run -S transfer.episodez=3` or\n\n"
         "```bash\ndvc exp run -S transfer.threads=0 -S 'transfer.seeds=[0,1]'\n```\n\n"
-        "See `pretrain.no_such_key`, `stages/no_such_stage.py`, [a page](docs/no-such-page.md),\n"
+        "See `pretrain.no_such_key`, `study.no_such_key`, `stages/no_such_stage.py`, [a page](docs/no-such-page.md),\n"
         "[a section](docs/pipeline.md#no-such-heading) and `tests/test_docs.py::test_no_such_test`.\n"
     )
     set_problems = check_set_params(bad, base_params)
     assert any("transfer.episodez" in p for p in set_problems), set_problems
     assert any("transfer.threads" in p for p in set_problems), set_problems
     assert set(check_keys(bad)) == {"`transfer.episodez` is not a key of ist.params.SCHEMA",
-                                    "`pretrain.no_such_key` is not a key of ist.params.SCHEMA"}
+                                    "`pretrain.no_such_key` is not a key of ist.params.SCHEMA",
+                                    "`study.no_such_key` is not a key of ist.params.SCHEMA"}
     path_problems = check_paths(bad, README)
     for needle in ("stages/no_such_stage.py", "docs/no-such-page.md", "#no-such-heading", "test_no_such_test"):
         assert any(needle in p for p in path_problems), (needle, path_problems)
     assert check_index("[pipeline](docs/pipeline.md)", [ROOT / "docs" / "pipeline.md", ROOT / "docs" / "x.md"]) \
         == ["docs/x.md is not linked from the README"]
+    cmds = check_ist_commands("```bash\nist study trian auto-ist-hch\nist study train auto-ist-hch --lvl 3\n```\n")
+    assert len(cmds) == 2 and "not an ist subcommand" in cmds[0] and "ist study train has no option --lvl" in cmds[1]
 
     good = (
         "`dvc exp run -S transfer.env=all -S transfer.shards=N` and `transfer.max_steps.pss`,\n"
-        "`envs.hcu.levels[0]`, `reports/table.{md,csv}`, `data/transfer/<method>/`, `ist/HalfCheetahHurdle-v0`,\n"
+        "`envs.hcu.levels[0]`, `study.arm_alpha`, `reports/table.{md,csv}`, `data/transfer/<method>/`, "
+        "`ist/HalfCheetahHurdle-v0`,\n"
         "[the stages](docs/pipeline.md#the-stages), `tests/test_docs.py::test_the_readme_is_a_front_page`.\n"
     )
     assert check_set_params(good, base_params) == []
     assert check_keys(good) == []
     assert check_paths(good, README) == []
+    assert check_ist_commands("`ist study train auto-pss-hcu --level hcu_h0.3`, `ist study`, `ist --help`, "
+                              "`ist authors inspect data/authors/x.pt`, `ist.study`\n") == []

@@ -6,15 +6,17 @@ from pathlib import Path
 import pytest
 import yaml
 
-from ist.params import DISC_FEATURES, METHODS, ParamError, level_name, target_levels, validate
+from ist.params import (ALL_METHODS, DISC_FEATURES, STUDY_SCHEMA, ParamError, level_name, load_study, target_levels,
+                        validate)
 
 ROOT = Path(__file__).resolve().parents[1]
 PARAMS = yaml.safe_load((ROOT / "params.yaml").read_text())
+STUDY_PARAMS = yaml.safe_load((ROOT / "study" / "params.yaml").read_text())
 
 
-def _with(path: str, value, *more):
-    """PARAMS with ``path`` set to ``value`` (and further path, value pairs)."""
-    p = copy.deepcopy(PARAMS)
+def _with(path: str, value, *more, base: dict = PARAMS):
+    """PARAMS (or ``base``) with ``path`` set to ``value`` (and further path, value pairs)."""
+    p = copy.deepcopy(base)
     pairs = [(path, value)] + list(zip(more[::2], more[1::2], strict=True))
     for key, v in pairs:
         *parents, last = key.split(".")
@@ -35,9 +37,11 @@ def test_shipped_params_are_valid_and_select_the_hch_levels():
 @pytest.mark.parametrize("path,value,message", [
     ("pretrain.n_skills", 1, r"pretrain\.n_skills must be an integer >= 2, got 1"),
     ("pretrain.steps", 0, r"pretrain\.steps must be an integer >= 1"),
-    ("pretrain.typo", 3, r"pretrain\.typo is not a known key; allowed under pretrain: n_skills"),
+    ("pretrain.typo", 3, r"pretrain\.typo is not a known key; allowed under pretrain: source, n_skills"),
+    ("pretrain.source", "garage", r"pretrain\.source must be one of diayn, authors; got 'garage'"),
     ("transfer.env", "hcx", r"transfer\.env must be one of hch, hca, hcu, all; got 'hcx'"),
-    ("transfer.methods", ["ist", "ppo"], r"transfer\.methods: unknown method 'ppo'; allowed: ist, pst, pss, sac"),
+    ("transfer.methods", ["ist", "ppo"],
+     r"transfer\.methods: unknown method 'ppo'; allowed: ist, pst, pss, sac, ist_published, bias"),
     ("transfer.seeds", [0, 1.5], r"transfer\.seeds must be a non-empty list of non-negative integers"),
     ("transfer.seeds", "0", r"transfer\.seeds must be a non-empty list"),
     ("ica.fun", "tanh", r"ica\.fun must be one of logcosh, exp, cube, sigmoid"),
@@ -77,23 +81,51 @@ def test_shipped_params_are_valid_and_select_the_hch_levels():
                                               r"\(training ends there: the milestone would never be measured\), got 500000$"),
     ("transfer.lr", float("nan"), r"transfer\.lr must be a finite number in \(0, inf\), got nan"),
     ("transfer.max_steps", 0, r"transfer\.max_steps must be an integer >= 1 \(every method\) or a mapping of "
-                              r"exactly ist, pst, pss, sac to integers >= 1, got 0$"),
+                              r"ist, pst, pss, sac \(and optionally ist_published, bias\) to integers >= 1, got 0$"),
     ("transfer.max_steps", True, r"transfer\.max_steps must be an integer >= 1 \(every method\) or a mapping"),
     ("transfer.max_steps", {"ist": 500, "pst": 500, "pss": 1000}, r"transfer\.max_steps must be .* got \{'ist'"),
     ("transfer.max_steps", {"ist": 500, "pst": 500, "pss": 1000, "sac": 500, "ppo": 1},
-     r"transfer\.max_steps must be an integer >= 1 \(every method\) or a mapping of exactly ist, pst, pss, sac"),
+     r"transfer\.max_steps must be an integer >= 1 \(every method\) or a mapping of ist, pst, pss, sac \(and "
+     r"optionally ist_published, bias\)"),
     ("transfer.max_steps", {"ist": 500, "pst": 500, "pss": 0, "sac": 500},
      r"transfer\.max_steps\.pss must be an integer >= 1, got 0$"),
     ("transfer.max_steps", {"ist": 500, "pst": 500, "pss": 1000.0, "sac": 500},
      r"transfer\.max_steps\.pss must be an integer >= 1, got 1000\.0$"),
-    ("study.by_level", "pss", r"study\.by_level must be a list \(possibly empty\) drawn from ist, pst, pss, sac, got 'pss'"),
-    ("study.arm_levels", [], r"study\.arm_levels must be a non-empty list of distinct level names such as hch_d2\.2_h0\.3, got \[\]$"),
-    ("study.arm_levels", ["hch_d2.2_h0.3", 3], r"study\.arm_levels must be a non-empty list of distinct level names"),
-    ("study.by_level", ["pss", "ppo"], r"study\.by_level: unknown method 'ppo'; allowed: ist, pst, pss, sac"),
 ])
 def test_bad_values_name_the_key_and_what_is_allowed(path, value, message):
     with pytest.raises(ParamError, match=message):
         validate(_with(path, value))
+
+
+@pytest.mark.parametrize("path,value,message", [
+    ("study.by_level", "pss", r"study\.by_level must be a list \(possibly empty\) drawn from ist, pst, pss, sac, got 'pss'"),
+    ("study.arm_levels", [], r"study\.arm_levels must be a non-empty list of distinct level names such as hch_d2\.2_h0\.3, got \[\]$"),
+    ("study.arm_levels", ["hch_d2.2_h0.3", 3], r"study\.arm_levels must be a non-empty list of distinct level names"),
+    ("study.by_level", ["pss", "ppo"], r"study\.by_level: unknown method 'ppo'; allowed: ist, pst, pss, sac"),
+    ("study.threads", 0, r"study\.threads must be an integer >= 1, got 0$"),
+    ("transfer.max_steps", 0, r"transfer\.max_steps must be an integer >= 1 \(every method\) or a mapping of "),
+    ("transfer.batch_size", 200_000, r"transfer\.batch_size must be an integer in \[1, 65536\], got 200000"),
+    ("transfer.buffer_size", 10, r"^transfer\.batch_size must be <= transfer\.buffer_size=10"),  # the rules across keys
+])
+def test_a_studys_bad_values_name_the_key_and_what_is_allowed(path, value, message):
+    with pytest.raises(ParamError, match=message):
+        validate(_with(path, value, base=STUDY_PARAMS), STUDY_SCHEMA)
+
+
+def test_the_study_has_its_own_params_file_and_params_yaml_none_of_it():
+    """study/params.yaml holds seed, device, compile, transfer, envs and study; params.yaml no study group."""
+    study = load_study(ROOT / "study" / "params.yaml")
+    assert list(study) == ["seed", "device", "compile", "transfer", "envs", "study"]
+    assert "study" not in PARAMS
+    with pytest.raises(ParamError, match=r"^study is not a known top-level key of params\.yaml; allowed: seed, "):
+        validate({**PARAMS, "study": STUDY_PARAMS["study"]})
+    with pytest.raises(ParamError, match=r"^pretrain is not a known top-level key of study/params\.yaml; allowed: "
+                                         r"seed, device, compile, transfer, envs, study$"):
+        validate({**STUDY_PARAMS, "pretrain": PARAMS["pretrain"]}, STUDY_SCHEMA, what="study/params.yaml")
+    with pytest.raises(ParamError, match=r"^study/params\.yaml is missing study$"):
+        validate({k: v for k, v in STUDY_PARAMS.items() if k != "study"}, STUDY_SCHEMA, what="study/params.yaml")
+    with pytest.raises(ParamError, match=r"no_such\.yaml not found"):
+        load_study(ROOT / "no_such.yaml")
 
 
 def test_missing_group_is_named():
@@ -137,8 +169,12 @@ def test_transfer_budget_must_pass_learning_starts():
 
 def test_max_steps_is_always_a_mapping_of_every_method():
     params = validate(PARAMS)
-    assert params["transfer"]["max_steps"] == {"ist": 500, "pst": 500, "pss": 1000, "sac": 500}  # the authors' caps
-    assert validate(_with("transfer.max_steps", 250))["transfer"]["max_steps"] == {m: 250 for m in METHODS}
+    # the authors' caps; ist_published and bias (IST with other skills) take ist's unless named
+    assert params["transfer"]["max_steps"] == {"ist": 500, "pst": 500, "pss": 1000, "sac": 500, "ist_published": 500,
+                                               "bias": 500}
+    assert validate(_with("transfer.max_steps", 250))["transfer"]["max_steps"] == {m: 250 for m in ALL_METHODS}
+    named = validate(_with("transfer.max_steps", {"ist": 400, "pst": 500, "pss": 1000, "sac": 500, "bias": 300}))
+    assert named["transfer"]["max_steps"]["bias"] == 300 and named["transfer"]["max_steps"]["ist_published"] == 400
     assert validate(params) == params  # normalised params validate again unchanged
 
 
@@ -180,7 +216,7 @@ def test_the_pipeline_tests_tiny_params_are_valid():
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     tiny = validate(mod._tiny_params(ROOT / "params.yaml"))
-    assert tiny["transfer"]["max_steps"] == {m: mod.TINY["transfer"]["max_steps"] for m in METHODS}
+    assert tiny["transfer"]["max_steps"] == {m: mod.TINY["transfer"]["max_steps"] for m in ALL_METHODS}
 
 
 @pytest.mark.parametrize("milestones, bad", [([10_100], 10_100), ([50_000, 90_001], 90_001)])
@@ -194,10 +230,14 @@ def test_milestones_end_episodes(milestones, bad):
 
 
 def test_envs_levels_may_change_without_the_study_but_the_study_then_refuses_its_arm():
-    """A transfer experiment's levels are the transfer's business: study.arm_levels is checked where the study is planned."""
+    """A transfer experiment's levels are the transfer's business (params.yaml); a study's own envs without its arm's
+    level are refused where the study is planned."""
     from ist.study import plan
 
     p = validate(_with("envs.hch.levels", [{"d": 2.5, "h": 0.3}]))
     assert [level_name(f, g) for f, g in target_levels(p)] == ["hch_d2.5_h0.3"]
+    assert [lv.name for lv in plan.study_levels(load_study(ROOT / "study" / "params.yaml"), ["hch"])] == [
+        "hch_d2.2_h0.3", "hch_d3.2_h0.3", "hch_d3.2_h0.35"]  # the study's levels are its own
+    s = validate(_with("envs.hch.levels", [{"d": 2.5, "h": 0.3}], base=STUDY_PARAMS), STUDY_SCHEMA)
     with pytest.raises(ParamError, match=r"^study\.arm_levels: unknown level 'hch_d2\.2_h0\.3'; allowed: hch_d2\.5_h0\.3, hca_u8"):
-        plan.units(p)
+        plan.units(s)

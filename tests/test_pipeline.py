@@ -1,7 +1,9 @@
 """End to end: the whole DVC pipeline at tiny size in a temporary git repo.
 
-`dvc repro` must produce Table 1 with all four methods and a finite success rate in every cell;
-`dvc exp run -S transfer.env=hcu` must rerun transfer and tables only, and `dvc metrics diff`
+`dvc repro` must produce Table 1 with all four methods and a finite success rate in every cell, after
+which `dvc status` says every pipeline (the study's too) is up to date, with no warning;
+`dvc exp run -S transfer.env=hcu -S transfer.max_steps=30` must rerun transfer and tables only, leave the
+study's pipeline (study/dvc.yaml, its own params file and inputs) up to date, and `dvc metrics diff`
 must then show the changed metrics. Bad params must fail at once, naming the key.
 """
 
@@ -16,6 +18,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
@@ -60,12 +63,14 @@ def _tiny_params(src: Path) -> dict:
 
 @pytest.fixture(scope="module")
 def repo(tmp_path_factory) -> Path:
-    """A copy of the project's tracked files, as a fresh git repo with tiny params."""
+    """A copy of the project's tracked files, as a fresh git repo with tiny params (the study as it is: its runs,
+    inputs, params file, lock and reports)."""
     dst = tmp_path_factory.mktemp("pipeline") / "repo"
     files = subprocess.run(["git", "ls-files", "-co", "--exclude-standard"], cwd=ROOT, capture_output=True,
                            text=True, check=True).stdout.split()
     for f in files:
-        if f.startswith(("data/", "reports/")) or not (ROOT / f).is_file():
+        if (f.startswith(("data/", "reports/")) and not f.startswith(("reports/study/", "data/authors/"))) \
+                or not (ROOT / f).is_file():
             continue
         (dst / f).parent.mkdir(parents=True, exist_ok=True)
         shutil.copy2(ROOT / f, dst / f)
@@ -103,13 +108,18 @@ def test_repro_fills_table_then_exp_run_changes_metrics(repo: Path):
     assert (repo / "reports/figures/envs.png").stat().st_size > 10_000
     assert len(list((repo / "reports/figures/skills").glob("skill_*.gif"))) == TINY["pretrain"]["n_skills"]
     assert (repo / "reports/figures/transfer/ist_hch_d2.2_h0.3.gif").exists()
+    status = _run(["dvc", "status"], repo)  # every dvc.yaml of the repository: the default pipeline and the study's
+    assert status.stdout.strip() == "Data and pipelines are up to date." and "WARNING" not in status.stderr, status
 
     _run(["git", "add", "-A"], repo)
     _run(["git", "commit", "-qm", "baseline run"], repo)
-    out = _run(["dvc", "exp", "run", "-S", "transfer.env=hcu"], repo).stdout
+    out = _run(["dvc", "exp", "run", "-S", "transfer.env=hcu", "-S", "transfer.max_steps=30"], repo).stdout
     for upstream in ("pretrain_diayn", "collect_states_actions", "pca_fastica", "distill_skills"):
         assert f"'{upstream}' didn't change" in out, out
     assert "Running stage 'transfer@ist'" in out and "Running stage 'tables'" in out
+    assert "study/dvc.yaml" not in out  # the study's stages are not the experiment's
+    status = _run(["dvc", "status", "study/dvc.yaml"], repo)  # an experiment on the default params moves no study
+    assert status.stdout.strip() == "Data and pipelines are up to date." and "WARNING" not in status.stderr, status
     diff = _run(["dvc", "metrics", "diff", "--json"], repo).stdout
     changed = json.loads(diff)["reports/metrics.json"]
     assert any(k.startswith("ist.hcu_h0.25") for k in changed), changed.keys()
@@ -130,6 +140,36 @@ def test_bad_param_fails_fast_naming_the_key_and_keeps_outputs(repo: Path, tmp_p
     assert "error: transfer.seeds must be a non-empty list of non-negative integers" in p.stderr + p.stdout
     after = {p: p.read_bytes() for p in before}
     assert after == before
+
+
+def test_exp_run_on_the_authors_skills_runs_every_stage_on_them(repo: Path, tmp_path: Path):
+    """`dvc exp run -S pretrain.source=authors`: their six skills imported, and every later stage runs on them.
+
+    On a copy of the repro above, with the two methods beyond the paper beside PST; the imported
+    skills act unbounded (their own outputs are collected), and no discriminator accuracy is claimed.
+    """
+    exp = tmp_path / "authors"
+    shutil.copytree(repo, exp)
+    p = _run(["dvc", "exp", "run", "-S", "pretrain.source=authors", "-S", "pretrain.n_skills=6",
+              "-S", "ica.n_components=3", "-S", "transfer.methods=[ist_published,bias,pst]",
+              "-S", "transfer.skill_obs=world"], exp)
+    assert "Running stage 'pretrain_diayn'" in p.stdout and "Running stage 'distill_skills'" in p.stdout
+    from ist.io import load_torch
+
+    policy = load_torch(exp / "data" / "diayn" / "policy.pt")
+    assert policy["source"] == "authors" and policy["n_skills"] == 6
+    diayn_metrics = json.loads((exp / "reports" / "diayn.json").read_text())
+    assert "disc_accuracy" not in diayn_metrics and "skill5_velocity_sampled" in diayn_metrics
+    with np.load(exp / "data" / "collect" / "data.npz") as d:
+        assert d["actions"].shape[0] == 6
+        assert np.abs(d["actions"]).max() > 1.0  # their own outputs, unbounded (DIAYN's would be within (-1, 1))
+    metrics = json.loads((exp / "reports" / "metrics.json").read_text())
+    for m in ("ist_published", "bias", "pst"):
+        rates = [v for k, v in metrics.items() if k.startswith(f"{m}.") and k.endswith(".success_rate")]
+        assert len(rates) == 3 and all(0.0 <= r <= 1.0 for r in rates), (m, rates)
+    bad = _run(["dvc", "exp", "run", "-S", "pretrain.source=diayn", "-S", "transfer.methods=[ist_published]"], exp,
+               check=False)
+    assert bad.returncode != 0 and "needs pretrain.source: authors" in bad.stdout + bad.stderr
 
 
 def test_missing_upstream_names_the_stage_to_run(tmp_path: Path):

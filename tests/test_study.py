@@ -1,4 +1,4 @@
-"""The study's plan, reading, interval, table, reports and stage (ist/study.py, stages/study_tables.py); seconds."""
+"""The study's plan, reading, interval, table, reports and stages (ist/study/, stages/study_tables.py); seconds."""
 
 import json
 import os
@@ -13,17 +13,20 @@ import pytest
 
 from ist import study
 from ist.io import read_json, write_json, write_tsv
-from ist.params import ParamError, level_name, load
+from ist.params import ParamError, level_name, load_study
 from ist.runs import plan as run_plan
 from ist.study import plan
 from ist.study.inputs import write as write_inputs
+from ist.study.studies import FIRST, Study
+from tiny_project import save_tiny_diayn
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
 def params():
-    return load(ROOT / "params.yaml")
+    """The first study's own params file (what its units trained with)."""
+    return load_study(ROOT / "study" / "params.yaml")
 
 
 def write_run(root: Path, alpha: str, method: str, family: str, geometry: dict, seed: int, success, returns=None,
@@ -204,7 +207,7 @@ def test_units_cover_the_grid_and_the_arm(params):
     assert [lv.name for lv in pss.levels] == ["hca_u8", "hca_u13.76", "hca_u19.5"]
     assert pss.shards == 3 and pss.transfer_params["shards"] == 3  # study.by_level: [pss]
     assert {u.method for u in us if u.shards > 1} == set(params["study"]["by_level"])
-    with pytest.raises(ParamError, match="params.yaml has no study group"):
+    with pytest.raises(ParamError, match=r"these params have no study group .*study/params\.yaml"):
         study.units({k: v for k, v in params.items() if k != "study"})
     assert next(u for u in us if u.name == "0.5-sac-hch").transfer_params == {
         "env": "hch", "methods": ["sac"], "seeds": [0, 1, 2], "episodes": 150, "shards": 1, "threads": 1, "alpha": 0.5}
@@ -227,7 +230,7 @@ def test_an_arm_unit_trains_its_arm_levels_only(params):
 
 
 def test_committed_units_were_trained_at_the_params_their_plan_gives_now(params):
-    """Every unit in git recorded the transfer params that the current plan gives it (a frozen unit stays valid).
+    """Every unit in git recorded the transfer params that the current plan gives it (a committed unit stays valid).
 
     Only the arrangement may differ: ``shards`` (one population of all levels, or one a level, as
     ``study.by_level`` said when the unit ran), since each member trains as a run alone would
@@ -243,6 +246,31 @@ def test_committed_units_were_trained_at_the_params_their_plan_gives_now(params)
         assert shards in (1, len(unit.levels)), rec["unit"]
         assert len(rec["runs"]) == unit.members
         assert {r["members"] for r in rec["runs"]} == {unit.members // shards}, rec["unit"]
+        # the study's params file holds what they ran with: the episode cap, the dtype, the threads
+        assert {(r["max_steps"], r["dtype"], r["threads"]) for r in rec["runs"]} == {
+            (unit.max_steps, params["transfer"]["dtype"], params["study"]["threads"])}, rec["unit"]
+
+
+def test_a_study_is_its_paths_and_the_first_is_where_it_always_was(tmp_path):
+    import dataclasses
+
+    from ist.study.studies import STUDIES, get
+
+    assert (FIRST.name, FIRST.root, FIRST.params, FIRST.runs, FIRST.inputs, FIRST.reports) == (
+        "first", Path("study"), Path("study/params.yaml"), Path("study/runs"), Path("study/inputs"),
+        Path("reports/study"))
+    assert STUDIES["first"] is FIRST and get("first") is FIRST and get(FIRST) is FIRST
+    second = Study.at("authors", "study/authors", "reports/study/authors")  # how a second study is laid out
+    assert (second.params, second.runs, second.inputs, second.reports) == (
+        Path("study/authors/params.yaml"), Path("study/authors/runs"), Path("study/authors/inputs"),
+        Path("reports/study/authors"))
+    moved = FIRST.under(tmp_path)
+    assert (moved.name, moved.runs, moved.reports) == ("first", tmp_path / "study" / "runs", tmp_path / "reports" / "study")
+    with pytest.raises(ParamError, match=r"^--study: unknown study 'nope'; allowed: first"):
+        get("nope")
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        FIRST.name = "other"
+    assert FIRST.under(ROOT).load_params()["study"]["seeds"] == [0, 1, 2]
 
 
 def test_estimate_minutes_on_known_numbers(params):
@@ -384,7 +412,9 @@ def test_fig8_frames_of_a_tiny_ist_policy(tmp_path, params):
     save_skill_net(tmp_path / "skills" / "skills.pt", SkillNet(17, 3, 6, [16]))
     (tmp_path / "collect").mkdir()
     save_npz(tmp_path / "collect" / "data.npz", states=np.random.default_rng(0).normal(0, 0.2, (200, 17)))
-    write_inputs(tmp_path / "inputs", skills_dir=tmp_path / "skills", collect_dir=tmp_path / "collect")
+    save_tiny_diayn(tmp_path / "diayn")
+    write_inputs(tmp_path / "inputs", skills_dir=tmp_path / "skills", collect_dir=tmp_path / "collect",
+                 diayn_dir=tmp_path / "diayn")
     run, = study.load_runs(tmp_path / "runs")
     agent = SAC(21, 4, SACConfig(hidden_sizes=(16,), buffer_size=1, compile=False, device="cpu"))  # IST: 17 + 4, |Z^| + 1
     transfer.save_policy(run.path / "policy.pt", agent, "ist", "hch", HCH[2], 20)
@@ -392,9 +422,16 @@ def test_fig8_frames_of_a_tiny_ist_policy(tmp_path, params):
     assert notes[0] == "hch_d3.2_h0.35: ist_hch_d3.2_h0.35.png, ist_hch_d3.2_h0.35.gif (seed 0)"
     assert (tmp_path / "fig" / "ist_hch_d3.2_h0.35.png").stat().st_size > 0
     assert (tmp_path / "fig" / "ist_hch_d3.2_h0.35.gif").stat().st_size > 0
+    drawn = {x: (tmp_path / "fig" / f"ist_hch_d3.2_h0.35{x}").read_bytes() for x in (".png", ".gif")}
     (tmp_path / "inputs" / "skills.pt").write_bytes(b"other skills")
     assert study.render_ist_frames([run], params, tmp_path / "fig2", inputs_dir=tmp_path / "inputs")[0] == (
         f"hch_d3.2_h0.35: skipped, {tmp_path / 'inputs' / 'skills.pt'} differs from inputs.json's md5")
+    # frames drawn before are kept, not redrawn (a replay on another CPU draws another episode)
+    (tmp_path / "fig3").mkdir()
+    notes = study.render_ist_frames([run], params, tmp_path / "fig3", inputs_dir=tmp_path / "inputs",
+                                    keep_dir=tmp_path / "fig")
+    assert notes[0] == "hch_d3.2_h0.35: ist_hch_d3.2_h0.35.png, ist_hch_d3.2_h0.35.gif kept (drawn before)"
+    assert {x: (tmp_path / "fig3" / f"ist_hch_d3.2_h0.35{x}").read_bytes() for x in (".png", ".gif")} == drawn
 
 
 # ------------------------------------------------------------------------------------------ the stage
@@ -402,7 +439,7 @@ def test_fig8_frames_of_a_tiny_ist_policy(tmp_path, params):
 
 def test_stage_end_to_end(tmp_path):
     fake_root(tmp_path / "study" / "runs")
-    shutil.copy(ROOT / "params.yaml", tmp_path / "params.yaml")
+    shutil.copy(ROOT / "study" / "params.yaml", tmp_path / "study" / "params.yaml")  # the study's own: no params.yaml
     env = {**os.environ, "OMP_NUM_THREADS": "1", "MPLBACKEND": "Agg"}
     p = subprocess.run([sys.executable, str(ROOT / "stages" / "study_tables.py"), "--n-boot", "2000"], cwd=tmp_path,
                        env=env, capture_output=True, text=True, timeout=120)
@@ -439,8 +476,9 @@ def test_the_stage_keeps_fig8_with_no_frames(tmp_path, capsys):
     figs.mkdir(parents=True)
     (figs / "ist_hch_d3.2_h0.35.gif").write_bytes(b"drawn with the lock's skills")
     (figs / "return_auto_hch.png").write_bytes(b"old curve")
-    args = dict(root=tmp_path / "runs", out=tmp_path / "out", params_path=ROOT / "params.yaml", n_boot=200)
-    stage.main(**args, frames=False)
+    st = Study("tiny", tmp_path, ROOT / "study" / "params.yaml", tmp_path / "runs", tmp_path / "inputs",
+               tmp_path / "out")
+    stage.main(st, frames=False, n_boot=200)
     assert (figs / "ist_hch_d3.2_h0.35.gif").read_bytes() == b"drawn with the lock's skills"
     assert (figs / "return_auto_hch.png").read_bytes() != b"old curve"  # the curves are redrawn
     out = capsys.readouterr().out
@@ -457,7 +495,6 @@ def test_skills_alone_holds_each_skill_for_the_whole_episode(tmp_path, params):
     from ist.distill import SkillNet, save_skill_net
     from ist.io import save_npz
     from ist.study import skills_alone as sa
-    from tiny_project import save_tiny_diayn
 
     torch.manual_seed(0)
     (tmp_path / "skills").mkdir()
@@ -465,7 +502,8 @@ def test_skills_alone_holds_each_skill_for_the_whole_episode(tmp_path, params):
     save_tiny_diayn(tmp_path / "diayn", n_skills=6)
     (tmp_path / "collect").mkdir()
     save_npz(tmp_path / "collect" / "data.npz", states=np.random.default_rng(0).normal(0, 0.2, (200, 17)))
-    write_inputs(tmp_path / "inputs", skills_dir=tmp_path / "skills", collect_dir=tmp_path / "collect")
+    write_inputs(tmp_path / "inputs", skills_dir=tmp_path / "skills", collect_dir=tmp_path / "collect",
+                 diayn_dir=tmp_path / "diayn")
     p = copy.deepcopy(params)
     p["transfer"]["max_steps"] = {"ist": 15, "pst": 15, "pss": 15, "sac": 15}
     rows = sa.skills_alone(p, inputs_dir=tmp_path / "inputs", diayn_dir=tmp_path / "diayn", episodes=2)

@@ -1,6 +1,6 @@
-"""ist/study/compare.py and stages/study_compare.py: your runs beside the study's cells, over the same first episodes."""
+"""ist/study/compare.py (`ist study compare`): your runs beside the study's cells, over the same first episodes."""
 
-import importlib.util
+import dataclasses
 from pathlib import Path
 
 import pytest
@@ -9,8 +9,9 @@ from test_study import HCH, write_run
 from ist.io import write_json, write_tsv
 from ist.params import ParamError, level_name
 from ist.study.bootstrap import bootstrap_difference_ci
-from ist.study.compare import cell_comparison, first_episodes, matched_episodes
+from ist.study.compare import cell_comparison, compare_yours, first_episodes, matched_episodes
 from ist.study.load import load_runs
+from ist.study.studies import FIRST
 
 ROOT = Path(__file__).resolve().parents[1]
 STUDY = {0: [0, 0, 1, 1, 1, 1], 1: [0, 1, 1, 1, 1, 1], 2: [0, 0, 0, 1, 1, 1]}  # first 2 episodes: 0, 0.5, 0 a seed
@@ -26,11 +27,9 @@ def default_run(root: Path, method: str, geometry: dict, seed: int, success, max
                                           "success_rate": sum(success) / len(success)})
 
 
-def _stage():
-    spec = importlib.util.spec_from_file_location("_study_compare", ROOT / "stages" / "study_compare.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+def _study(runs: Path):
+    """The first study (its params file and inputs) with its runs at ``runs``."""
+    return dataclasses.replace(FIRST.under(ROOT), runs=runs)
 
 
 def test_load_runs_takes_the_alpha_of_runs_that_name_none(tmp_path):
@@ -76,8 +75,7 @@ def test_the_command_prints_and_writes_the_comparison_and_names_what_differs(tmp
         write_run(study, "auto", "sac", "hch", HCH[0], seed, flags)
     default_run(yours, "sac", HCH[0], 0, [1, 1], max_steps=300)
     default_run(yours, "sac", HCH[2], 0, [0, 0, 0])
-    stage = _stage()
-    df = stage.main(yours, study, tmp_path / "cmp.md", ROOT / "params.yaml")
+    df = compare_yours(yours, _study(study), tmp_path / "cmp.md", ROOT / "params.yaml")
     md = (tmp_path / "cmp.md").read_text()
     assert md == capsys.readouterr().out
     assert "| SAC | hch_d2.2_h0.3 | auto | 100.0 [100.0, 100.0] (1 seed) | 16.7 [" in md and "first 2" in md
@@ -89,9 +87,8 @@ def test_the_command_prints_and_writes_the_comparison_and_names_what_differs(tmp
 
 
 def test_the_command_refuses_no_runs_and_runs_of_no_study_cell(tmp_path):
-    stage = _stage()
     with pytest.raises(ParamError, match="no transfer runs below .*run `dvc repro`"):
-        stage.main(tmp_path / "none", tmp_path / "study", None, ROOT / "params.yaml")
+        compare_yours(tmp_path / "none", _study(tmp_path / "study"), None, ROOT / "params.yaml")
     default_run(tmp_path / "yours", "ist", {"d": 9.0, "h": 0.1}, 0, [1])
-    with pytest.raises(ParamError, match="is of a study cell"):
-        stage.main(tmp_path / "yours", tmp_path / "study", None, ROOT / "params.yaml")
+    with pytest.raises(ParamError, match=r"is of a study cell \(alpha auto or 0\.5, a Table 1 level\)"):
+        compare_yours(tmp_path / "yours", _study(tmp_path / "study"), None, ROOT / "params.yaml")

@@ -1,15 +1,23 @@
-"""ist.study.reach and stages/study_reach.py: how far the study's final policies get."""
+"""ist.study.reach (`ist study reach`): how far the study's final policies get."""
 
 from pathlib import Path
 
 import pytest
 
 from ist import envs
-from ist.params import ParamError, load
+from ist.params import ParamError
 from ist.study import reach
 from ist.study.load import load_runs
+from ist.study.studies import FIRST
 
-RUNS = Path("study/runs")
+ROOT = Path(__file__).resolve().parents[1]
+STUDY = FIRST.under(ROOT)
+RUNS = STUDY.runs
+
+
+def load():
+    """The study's params (its own file: what its runs trained at)."""
+    return STUDY.load_params()
 
 
 def _run(method: str, level: str, seed: int):
@@ -34,18 +42,18 @@ def test_a_final_policy_that_succeeds_rises_past_the_success_line():
     """PSS's seed 2 on HCA u=13.76 deg: its final policy succeeded in every evaluation episode."""
     run = _run("pss", "hca_u13.76", 2)
     assert run.eval_success_rate == 1.0
-    row = reach.policy_reach(run, load())
+    row = reach.policy_reach(run, load(), inputs_dir=STUDY.inputs)
     assert row["success"] is True
     assert row["max_rise"] >= envs.HCA_SUCCESS_RISE  # the env's own rule, read from the simulated state
     assert row["steps"] < run.max_steps  # success ends the episode
     assert row["max_x"] > envs.RAMP_FOOT_X
     assert 0.0 <= row["flipped"] < 1.0  # it succeeded, so it was upright at the end
-    assert reach.policy_reach(run, load()) == row  # seeded: the same episode twice
+    assert reach.policy_reach(run, load(), inputs_dir=STUDY.inputs) == row  # seeded: the same episode twice
 
 
 def test_a_final_policy_that_fails_runs_to_its_cap_short_of_the_line():
     run = _run("sac", "hcu_h0.25", 0)
-    row = reach.policy_reach(run, load())
+    row = reach.policy_reach(run, load(), inputs_dir=STUDY.inputs)
     assert row["success"] is False
     assert row["steps"] == run.max_steps == 500
     assert row["final_x"] <= row["max_x"] <= envs.HCU_SUCCESS_X
@@ -64,19 +72,19 @@ def test_reach_markdown_means_over_seeds_and_counts_successes():
     assert "| SAC | 0.4 m (0.10 m), 0/1, flipped 90 % |" in md
 
 
-def test_stage_refuses_an_unknown_family_before_any_work(tmp_path, monkeypatch):
-    import stages.study_reach as stage
+def test_the_command_refuses_an_unknown_family_before_any_work(tmp_path):
+    import dataclasses
 
-    monkeypatch.setattr(stage, "CSV", tmp_path / "reach.csv")
+    study = dataclasses.replace(STUDY, reports=tmp_path)
     with pytest.raises(ParamError, match="--families: unknown hcx; allowed: hch, hca, hcu"):
-        stage.main(["hcu", "hcx"])
+        reach.write_reach(study, ["hcu", "hcx"])
     assert not (tmp_path / "reach.csv").exists()
 
 
 def test_a_policy_past_the_line_without_success_was_flipped():
     """SAC's seed 0 on HCH d=2.2: its final policy runs far past the line, somersaulting (REFERENCE.md)."""
     run = _run("sac", "hch_d2.2_h0.3", 0)
-    row = reach.policy_reach(run, load())
+    row = reach.policy_reach(run, load(), inputs_dir=STUDY.inputs)
     assert row["max_x"] > 2.2 and row["success"] is False
     assert row["flipped"] > 0.5  # upright past x = 2.2 would have been a success
 
@@ -93,6 +101,6 @@ def test_the_rollout_runs_at_its_runs_thread_count_whatever_the_callers():
     rows = []
     for n in (1, 2):
         with torch_threads(n):
-            rows.append(reach.policy_reach(run, load()))
+            rows.append(reach.policy_reach(run, load(), inputs_dir=STUDY.inputs))
             assert torch.get_num_threads() == n  # the caller's count is restored
     assert rows[0] == rows[1]

@@ -1,7 +1,6 @@
-"""stages/study_rebuilt.py: study levels on skills built by another CPU, beside the study's cells."""
+"""ist.study.rebuilt (`ist study rebuilt`): study levels on skills built by another CPU, beside the study's cells."""
 
 import hashlib
-import importlib.util
 from pathlib import Path
 
 import pytest
@@ -9,8 +8,11 @@ import yaml
 from test_study import FLAGS, HCH, write_run
 
 from ist.params import ParamError
+from ist.study import rebuilt
+from ist.study import train as training
 from ist.study.bootstrap import bootstrap_difference_ci
 from ist.study.load import load_runs
+from ist.study.studies import FIRST
 from ist.study.tables import verdict
 from tiny_project import link_project
 
@@ -18,10 +20,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def _load(name: str):
-    spec = importlib.util.spec_from_file_location(name, ROOT / "stages" / "study_rebuilt.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    """The module the command runs (ist.study.rebuilt)."""
+    return rebuilt
 
 
 def test_the_comparison_is_each_rebuilt_cell_minus_the_studys_with_the_studys_bootstrap(tmp_path):
@@ -64,15 +64,15 @@ def test_the_comparison_is_each_rebuilt_cell_minus_the_studys_with_the_studys_bo
 
 def test_train_refuses_the_studys_build_and_trains_one_level_below_its_own_root_on_another(tmp_path, monkeypatch):
     tmp = link_project(tmp_path / "proj")  # its study/inputs written from its data/: the study's build
-    (tmp / "params.yaml").write_bytes((ROOT / "params.yaml").read_bytes())
+    (tmp / "study" / "params.yaml").write_bytes((ROOT / "study" / "params.yaml").read_bytes())
     monkeypatch.chdir(tmp)
     stage = _load("_study_rebuilt2")
     trained = []
-    monkeypatch.setattr(stage.study_unit, "train_unit",
+    monkeypatch.setattr(training, "train_unit",
                         lambda params, unit, root, inputs_dir: trained.append((unit, root, inputs_dir)))
     out = tmp / "rebuilt"
     with pytest.raises(ParamError, match=r"the work tree's skills are the build study/inputs was written from: "
-                                         r"train the study's unit instead"):
+                                         r"train the study's unit instead \(`ist study train auto-ist-hch`\)"):
         stage.train("ist", "hch_d2.2_h0.3", out)
     skills = tmp / "data" / "skills" / "skills.pt"
     skills.write_bytes(b"distilled on another CPU")
@@ -126,3 +126,9 @@ def test_the_arm_is_each_method_at_its_fixed_alpha_minus_itself_at_auto_within_e
     cell = f"{100 * (1.0 - 1.75 / 3):+.1f} [".replace("-", "−")
     assert f"| hch_d2.2_h0.3 | IST | {cell}" in md and md.rstrip().endswith("| not run |")
     assert "Method: 0.5 − auto" in md
+
+
+def test_the_other_build_lives_in_the_studys_root_and_compare_needs_a_trained_level(tmp_path):
+    assert rebuilt.default_out(FIRST) == Path("study/xeon-skills")  # the first study's other build, where it was
+    with pytest.raises(ParamError, match=r"inputs\.json is missing: train a level first \(ist study rebuilt train"):
+        rebuilt.compare(tmp_path / "none", FIRST.under(ROOT))

@@ -1,4 +1,5 @@
-"""stages/study_unit.py: a study unit trains and writes exactly what the transfer stage would, level by level.
+"""ist.study.train (`ist study train`): a study unit trains and writes exactly what the transfer stage would, level
+by level, at the study's own params file, and a finished unit is committed data that no command retrains.
 
 Tiny runs (eager SAC, 32-unit layers, 30-step episodes, one thread), in a tiny project at tmp_path.
 """
@@ -6,7 +7,11 @@ Tiny runs (eager SAC, 32-unit layers, 30-step episodes, one thread), in a tiny p
 import copy
 import importlib.util
 import json
+import os
+import re
+import shutil
 import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -15,14 +20,18 @@ import yaml
 
 from ist import executor
 from ist.params import ParamError
-from tiny_project import link_project
+from ist.study import train as training
+from ist.study.studies import FIRST
+from tiny_project import link_project, write_study_inputs
 
 ROOT = Path(__file__).resolve().parents[1]
 PARAMS = yaml.safe_load((ROOT / "params.yaml").read_text())
+STUDY_PARAMS = yaml.safe_load((ROOT / "study" / "params.yaml").read_text())
 TINY = {"eval_episodes": 1, "max_steps": 30, "hidden_sizes": [32, 32], "batch_size": 16, "buffer_size": 400,
         "learning_starts": 20, "checkpoint_every": 1000}
 STUDY = {"seeds": [0, 1], "episodes": 3, "arm_alpha": 0.5, "arm_levels": ["hch_d2.2_h0.3"], "threads": 1, "by_level": []}
 LEVELS = ["hch_d2.2_h0.3", "hch_d3.2_h0.3", "hch_d3.2_h0.35"]
+GIT_ENV = {"GIT_AUTHOR_NAME": "t", "GIT_AUTHOR_EMAIL": "t@t", "GIT_COMMITTER_NAME": "t", "GIT_COMMITTER_EMAIL": "t@t"}
 
 
 def _load(name: str, path: Path):
@@ -33,13 +42,16 @@ def _load(name: str, path: Path):
 
 
 def _project(tmp: Path, monkeypatch, study: dict | None = None, **transfer) -> Path:
-    """A tiny project: ist and stages linked, params.yaml at tiny size, a random DIAYN policy and key states."""
+    """A tiny project: ist and stages linked, params.yaml and study/params.yaml at tiny size, a random DIAYN policy
+    and key states, and the study's inputs written from them."""
     link_project(tmp)
-    p = copy.deepcopy(PARAMS)
-    p.update(compile=False, device="cpu")
-    p["transfer"].update(TINY, **transfer)
-    p["study"] = {**STUDY, **(study or {})}
-    (tmp / "params.yaml").write_text(yaml.safe_dump(p, sort_keys=False))
+    for path, base in ((tmp / "params.yaml", PARAMS), (tmp / "study" / "params.yaml", STUDY_PARAMS)):
+        p = copy.deepcopy(base)
+        p.update(compile=False, device="cpu")
+        p["transfer"].update(TINY, **transfer)
+        if "study" in p:
+            p["study"] = {**STUDY, **(study or {})}
+        path.write_text(yaml.safe_dump(p, sort_keys=False))
     monkeypatch.chdir(tmp)
     return tmp
 
@@ -59,25 +71,33 @@ def _files(d: Path) -> dict[str, bytes]:
     return out
 
 
+def _run(cmd: list[str], cwd: Path, check: bool = True) -> subprocess.CompletedProcess:
+    env = {**os.environ, "DVC_NO_ANALYTICS": "1", **GIT_ENV}
+    env["PATH"] = str(Path(sys.executable).parent) + os.pathsep + env.get("PATH", "")
+    out = subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True, timeout=300)
+    if check:
+        assert out.returncode == 0, out.stdout + out.stderr
+    return out
+
+
 @pytest.fixture(scope="module")
 def unit_run(tmp_path_factory):
     """auto-pst-hch trained once in a tiny project (2 seeds x 3 levels, 3 episodes a run)."""
     mp = pytest.MonkeyPatch()
     tmp = _project(tmp_path_factory.mktemp("unit") / "proj", mp)
-    stage = _load("_study_unit", ROOT / "stages" / "study_unit.py")
     calls = []
     real = executor.run_shards
     mp.setattr(executor, "run_shards", lambda jobs, cfg: calls.append([j.runs for j in jobs]) or real(jobs, cfg))
     threads = torch.get_num_threads()
-    stage.main(["auto-pst-hch"], allow_uncommitted=True)
+    training.train(FIRST, ["auto-pst-hch"], allow_uncommitted=True)
     assert torch.get_num_threads() == threads
     mp.undo()
-    yield tmp, stage, calls
+    yield tmp, calls
     mp.undo()
 
 
 def test_a_unit_trains_as_one_population_and_records_its_machine(unit_run):
-    tmp, _, calls = unit_run
+    tmp, calls = unit_run
     unit = tmp / "study" / "runs" / "alpha-auto" / "pst" / "hch"
     assert len(calls) == 1 and len(calls[0]) == 1 and len(calls[0][0]) == 6  # one shard: 3 levels x 2 seeds
     summary = json.loads((unit / "summary.json").read_text())
@@ -99,7 +119,7 @@ def test_a_unit_trains_as_one_population_and_records_its_machine(unit_run):
 
 def test_a_unit_writes_what_the_transfer_stage_writes_at_its_params(unit_run, tmp_path, monkeypatch):
     """The unit's runs equal, byte for byte, stages/transfer.py's at the unit's transfer params."""
-    tmp, _, _ = unit_run
+    tmp, _ = unit_run
     other = _project(tmp_path / "proj", monkeypatch, env="hch", methods=["pst"], seeds=[0, 1], episodes=3, shards=1,
                      threads=1)
     _load("_transfer_stage", ROOT / "stages" / "transfer.py").main("pst")
@@ -110,29 +130,37 @@ def test_a_unit_writes_what_the_transfer_stage_writes_at_its_params(unit_run, tm
         assert unit[name] == stage[name], name
 
 
-def test_a_rerun_keeps_a_complete_unit_and_retrains_a_missing_level_to_the_same_bytes(unit_run, monkeypatch):
-    """Levels on disk are kept; with one missing, the population trains again and rewrites it to the same bytes."""
-    import shutil
+def test_a_complete_unit_is_refused_and_a_missing_level_retrains_to_the_same_bytes(unit_run, monkeypatch, capsys):
+    """A complete unit is never retrained (nor by the command: one error line, exit 2); with a level and the unit's
+    summary gone, the population trains again and rewrites the level to the same bytes."""
+    from ist import cli
 
-    tmp, stage, _ = unit_run
+    tmp, _ = unit_run
     monkeypatch.chdir(tmp)
     unit = tmp / "study" / "runs" / "alpha-auto" / "pst" / "hch"
     before = _files(unit)
     calls = []
     real = executor.run_shards
     monkeypatch.setattr(executor, "run_shards", lambda jobs, cfg: calls.append(jobs) or real(jobs, cfg))
-    stage.main(["auto-pst-hch"], allow_uncommitted=True)
-    assert calls == []  # complete: nothing trains
+    with pytest.raises(ParamError, match=r"^auto-pst-hch: complete \(alpha-auto/pst/hch/summary\.json in study/runs\): "
+                                         r"a finished unit is committed data, never retrained$"):
+        training.train(FIRST, ["auto-sac-hch", "auto-pst-hch"], allow_uncommitted=True)
+    with pytest.raises(SystemExit) as e:
+        cli.main(["study", "train", "auto-pst-hch"])
+    assert e.value.code == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: auto-pst-hch: complete") and err.count("\n") == 1
+    assert calls == []  # refused before anything trained
     shutil.rmtree(unit / LEVELS[1])
     (unit / "summary.json").unlink()
-    stage.main(["auto-pst-hch"], allow_uncommitted=True)
+    training.train(FIRST, ["auto-pst-hch"], allow_uncommitted=True)
     assert len(calls) == 1 and _files(unit) == before and (unit / "summary.json").exists()
 
 
-def test_a_unit_by_level_writes_each_level_when_done_and_resumes_after_the_last_one_written(tmp_path, monkeypatch):
-    """study.by_level: one population a level; an interrupted unit keeps its finished levels and trains the rest."""
+def test_a_unit_by_level_writes_each_level_when_done_and_trains_one_level_alone(tmp_path, monkeypatch):
+    """study.by_level: one population a level; an interrupted unit keeps its finished levels; --level trains one level
+    alone (two levels side by side in two processes), and the last level written completes the unit."""
     tmp = _project(tmp_path / "proj", monkeypatch, study={"by_level": ["pst"]})
-    stage = _load("_study_unit3", ROOT / "stages" / "study_unit.py")
     unit = tmp / "study" / "runs" / "alpha-auto" / "pst" / "hch"
     calls = []
     real = executor.run_shards
@@ -145,16 +173,27 @@ def test_a_unit_by_level_writes_each_level_when_done_and_resumes_after_the_last_
 
     monkeypatch.setattr(executor, "run_shards", interrupted)
     with pytest.raises(KeyboardInterrupt):
-        stage.main(["auto-pst-hch"], allow_uncommitted=True)
+        training.train(FIRST, ["auto-pst-hch"], allow_uncommitted=True)
     assert [p.name for p in sorted(unit.iterdir())] == [LEVELS[0]] and not (unit / "summary.json").exists()
-    stage.main([], declare=True)  # a level in git before its unit is complete: a dep of the tables, no stage yet
-    spec = yaml.safe_load((tmp / "study" / "dvc.yaml").read_text())["stages"]
-    assert "auto-pst-hch" not in spec and f"study/runs/alpha-auto/pst/hch/{LEVELS[0]}" in spec["tables"]["deps"]
     calls.clear()
     monkeypatch.setattr(executor, "run_shards", lambda jobs, cfg: calls.append([j.runs for j in jobs]) or real(jobs, cfg))
-    stage.main(["auto-pst-hch"], allow_uncommitted=True)
-    assert [sorted({(f, g["h"], g["d"]) for f, g, _ in c[0]}) for c in calls] == [[("hch", 0.3, 3.2)],
-                                                                                   [("hch", 0.35, 3.2)]]
+    with pytest.raises(ParamError, match=rf"^auto-pst-hch {LEVELS[0]} is done \(study/runs/alpha-auto/pst/hch/"
+                                         rf"{LEVELS[0]}\): a level in the study is committed data, never retrained$"):
+        training.train(FIRST, ["auto-pst-hch"], level=LEVELS[0], allow_uncommitted=True)
+    with pytest.raises(ParamError, match=r"^--level: auto-pst-hch has no level 'hch_d9'; allowed: hch_d2\.2_h0\.3, "):
+        training.train(FIRST, ["auto-pst-hch"], level="hch_d9", allow_uncommitted=True)
+    with pytest.raises(ParamError, match=r"^--level: name one unit \(a level is one unit's\), got auto-pst-hch, "):
+        training.train(FIRST, ["auto-pst-hch", "auto-pss-hch"], level=LEVELS[1], allow_uncommitted=True)
+    with pytest.raises(ParamError, match=r"^--level: auto-ist-hch trains its 3 levels as one population "
+                                         r"\(study\.by_level does not list ist\)"):
+        training.train(FIRST, ["auto-ist-hch"], level=LEVELS[1], allow_uncommitted=True)
+    assert calls == []
+    training.train(FIRST, ["auto-pst-hch"], level=LEVELS[2], allow_uncommitted=True)  # the third level alone
+    assert [sorted({(f, g["h"], g["d"]) for f, g, _ in c[0]}) for c in calls] == [[("hch", 0.35, 3.2)]]
+    assert [p.name for p in sorted(unit.iterdir())] == [LEVELS[0], LEVELS[2]] and not (unit / "summary.json").exists()
+    calls.clear()
+    training.train(FIRST, ["auto-pst-hch"], allow_uncommitted=True)  # resumes at the one level not yet written
+    assert [sorted({(f, g["h"], g["d"]) for f, g, _ in c[0]}) for c in calls] == [[("hch", 0.3, 3.2)]]
     assert all(len(c) == 1 and len(c[0]) == 2 for c in calls)  # one population of 2 seeds a level
     summary = json.loads((unit / "summary.json").read_text())
     assert summary["transfer_params"]["shards"] == 3 and len(summary["runs"]) == 6
@@ -166,97 +205,146 @@ def test_a_unit_by_level_writes_each_level_when_done_and_resumes_after_the_last_
     assert _files(unit) == _files(other / "data" / "transfer" / "pst")  # as the transfer stage at shards 3
 
 
-def test_declare_writes_a_frozen_stage_per_complete_unit(unit_run, monkeypatch):
-    tmp, stage, _ = unit_run
-    monkeypatch.chdir(tmp)
-    stage.main([], declare=True)
-    spec = yaml.safe_load((tmp / "study" / "dvc.yaml").read_text())["stages"]
-    assert sorted(spec) == ["auto-pst-hch", "skills_alone", "tables"]
-    unit = spec["auto-pst-hch"]
-    assert unit["frozen"] is True and unit["wdir"] == ".." and unit["cmd"] == "python stages/study_unit.py auto-pst-hch"
-    assert unit["outs"] == [{"study/runs/alpha-auto/pst/hch": {"cache": False, "persist": True}}]
-    assert {"ist/transfer.py", "ist/sac", "study/inputs", "stages/study_unit.py"} <= set(unit["deps"])
-    assert "data/skills" not in unit["deps"] and "data/collect" not in unit["deps"]  # rebuilt per CPU: not read
-    assert "study" in unit["params"] and "transfer" in unit["params"]
-    assert "study/runs/alpha-auto/pst/hch" in spec["tables"]["deps"] and "frozen" not in spec["tables"]
-    lines = stage.unit_status(stage.load())
-    assert len(lines) == 16 and lines[1].startswith("auto-pst-hch   3/3 levels (complete)")
-    assert lines[0].startswith("auto-ist-hch   0/3 levels")
-
-
 def test_bad_unit_names_and_uncommitted_code_are_refused_before_training(tmp_path, monkeypatch):
-    _project(tmp_path / "proj", monkeypatch)
-    stage = _load("_study_unit2", ROOT / "stages" / "study_unit.py")
-    monkeypatch.setattr(executor, "run_shards", lambda *a: pytest.fail("trained"))
+    """Refused: an unknown unit, training code or study params that differ from HEAD, a bad study param. The default
+    pipeline's params.yaml is not the study's: changing it is no reason to refuse."""
+    tmp = _project(tmp_path / "proj", monkeypatch)
+    trained = []
+    monkeypatch.setattr(training, "train_unit", lambda params, unit, *a, **k: trained.append(unit.name))
     with pytest.raises(ParamError, match=r"unknown study unit 'auto-ppo-hch'; allowed: auto-ist-hch, auto-pst-hch"):
-        stage.main(["auto-ist-hch", "auto-ppo-hch"])
-    subprocess.run(["git", "init", "-q"], check=True)
-    (tmp_path / "proj" / "params.yaml").touch()  # untracked: differs from any commit
-    with pytest.raises(ParamError, match=r"the training code differs from the commit .*params\.yaml.*commit it first"):
-        stage.main(["auto-sac-hch"])
+        training.train(FIRST, ["auto-ist-hch", "auto-ppo-hch"])
+    with pytest.raises(ParamError, match=r"^name at least one study unit \(`ist study list` shows them\)$"):
+        training.train(FIRST, [])
+    _run(["git", "init", "-q"], tmp)
+    _run(["git", "add", "-A"], tmp)
+    _run(["git", "commit", "-qm", "tiny project"], tmp)
+    with open(tmp / "params.yaml", "a") as f:
+        f.write("# an experiment on the default pipeline\n")
+    training.train(FIRST, ["auto-sac-hch"])
+    assert trained == ["auto-sac-hch"]
+    with open(tmp / "study" / "params.yaml", "a") as f:
+        f.write("# a change to what every unit trains with\n")
+    with pytest.raises(ParamError, match=r"^the training code differs from the commit a unit would record "
+                                         r"\(study/params\.yaml\): commit it first$"):
+        training.train(FIRST, ["auto-sac-hch"])
+    (tmp / "study" / "inputs" / "extra.txt").write_text("untracked")
+    with pytest.raises(ParamError, match=r"differs from the commit .*study/inputs/extra\.txt.*commit it first"):
+        training.train(FIRST, ["auto-sac-hch"])
+    p = yaml.safe_load((tmp / "study" / "params.yaml").read_text())
+    p["study"]["threads"] = 0
+    (tmp / "study" / "params.yaml").write_text(yaml.safe_dump(p))
     with pytest.raises(ParamError, match=r"study\.threads must be an integer >= 1, got 0"):
-        p = yaml.safe_load(Path("params.yaml").read_text())
-        p["study"]["threads"] = 0
-        Path("params.yaml").write_text(yaml.safe_dump(p))
-        stage.main(["auto-sac-hch"])
+        training.train(FIRST, ["auto-sac-hch"])
+    assert trained == ["auto-sac-hch"]
 
 
 def test_a_skill_unit_trains_on_the_studys_inputs_and_refuses_them_changed(tmp_path, monkeypatch):
-    """Units read study/inputs, not data/: a rebuilt data/skills changes nothing; a changed study input is refused."""
-    tmp = _project(tmp_path / "proj", monkeypatch)
-    stage = _load("_study_unit4", ROOT / "stages" / "study_unit.py")
-    trained = []
-    monkeypatch.setattr(stage, "train_unit", lambda params, unit: trained.append(unit.name))
-    (tmp / "data" / "skills" / "skills.pt").write_bytes(b"distilled on another CPU")  # data/: not what a unit reads
-    stage.main(["auto-ist-hch"])
+    """Units read study/inputs, not data/: a rebuilt data/skills or a retrained data/diayn changes nothing; a changed
+    study input is refused."""
+    from ist import transfer
     from ist.runs import method_jobs
     from ist.study import plan
 
-    up = plan.unit_params(stage.load(), plan.find_unit(stage.load(), "auto-ist-hch"))
+    tmp = _project(tmp_path / "proj", monkeypatch)
+    trained = []
+    monkeypatch.setattr(training, "train_unit", lambda params, unit, *a, **k: trained.append(unit.name))
+    (tmp / "data" / "skills" / "skills.pt").write_bytes(b"distilled on another CPU")  # data/: not what a unit reads
+    training.train(FIRST, ["auto-ist-hch"])
+    params = FIRST.load_params()
+    up = plan.unit_params(params, plan.find_unit(params, "auto-ist-hch"))
     _, (job,) = method_jobs("ist", up, inputs_dir=tmp / "study" / "inputs")
     assert job.dirs == {"skills_dir": str(tmp / "study" / "inputs")}
-    from ist import transfer
-
     want = transfer.source_state_bound(tmp / "data" / "collect" / "data.npz", up["transfer"]["input_clip"])
     assert (job.kwargs["inputs"].mean.tobytes(), job.kwargs["inputs"].std.tobytes()) == (
         want.mean.tobytes(), want.std.tobytes())  # the stored bound is the key states', bit for bit
+    pst = plan.unit_params(params, plan.find_unit(params, "auto-pst-hch"))
+    _, (before,) = method_jobs("pst", pst, inputs_dir=tmp / "study" / "inputs")
+    assert before.dirs == {"diayn_dir": str(tmp / "study" / "inputs" / "diayn")}  # the study's primitive skills
+    assert (tmp / "study" / "inputs" / "diayn" / "policy.pt").read_bytes() == (
+        tmp / "data" / "diayn" / "policy.pt").read_bytes()  # a copy, byte for byte
+    (tmp / "data" / "diayn" / "policy.pt").write_bytes(b"retrained by dvc repro -f")
+    _, (after,) = method_jobs("pst", pst, inputs_dir=tmp / "study" / "inputs")
+    assert after.checkpoint == before.checkpoint and after.dirs == before.dirs  # data/diayn is not read
+    copy_ = tmp / "study" / "inputs" / "diayn" / "policy.pt"
+    kept = copy_.read_bytes()
+    copy_.unlink()  # a missing study input names what writes it, not a DVC stage
+    with pytest.raises(SystemExit, match=r"diayn/policy\.pt is missing: write it first \(`ist study inputs`\)$"):
+        method_jobs("pst", pst, inputs_dir=tmp / "study" / "inputs")
+    copy_.write_bytes(kept)
     (tmp / "study" / "inputs" / "key_states_bound.json").write_text('{"mean": [0], "std": [1], "n_states": 1}')
     with pytest.raises(ParamError, match=r"^auto-pss-hca, auto-ist-hcu: the study's inputs are not what "
                                          r"study/inputs/inputs\.json records \(study/inputs/key_states_bound\.json "
                                          r"differs from inputs\.json's md5\); .*`git checkout -- study/inputs`"):
-        stage.main(["auto-pss-hca", "auto-sac-hca", "auto-ist-hcu"])
+        training.train(FIRST, ["auto-pss-hca", "auto-sac-hca", "auto-ist-hcu"])
     assert trained == ["auto-ist-hch"]  # refused before any unit trained
-    stage.main(["auto-sac-hca"])  # sac reads neither the key states nor the skills
+    training.train(FIRST, ["auto-sac-hca"])  # sac reads neither the key states nor the skills
     assert trained == ["auto-ist-hch", "auto-sac-hca"]
+    write_study_inputs(tmp)  # the primitive skills' copy changed too: refused the same way
+    (tmp / "study" / "inputs" / "diayn" / "policy.pt").write_bytes(b"other primitive skills")
+    with pytest.raises(ParamError, match=r"^auto-pst-hch: .*study/inputs/diayn/policy\.pt differs from inputs\.json's"):
+        training.train(FIRST, ["auto-pst-hch"])
 
 
-def test_a_declared_unit_is_frozen_and_up_to_date_in_dvc(unit_run, monkeypatch):
-    """dvc commit records the unit's lock; dvc status is then clean for it, and the default dvc.yaml never runs it."""
-    import os
+def test_the_studys_stages_read_its_units_and_dvc_status_is_quiet(unit_run, tmp_path, monkeypatch):
+    """study/dvc.yaml: no stage a unit; its stages depend on the committed runs, the study's params file and inputs.
 
-    tmp, stage, _ = unit_run
-    monkeypatch.chdir(tmp)
-    env = {**os.environ, "DVC_NO_ANALYTICS": "1"}
+    After `dvc repro study/dvc.yaml`, `dvc status` says up to date with no warning; a change to params.yaml (the
+    default pipeline's) leaves the study up to date; a changed run shows; the default dvc.yaml holds no study stage.
+    """
+    from ist.distill import SkillNet, save_skill_net
+    from ist.study.inputs import dvc_dir_md5
 
-    def run(*cmd):
-        out = subprocess.run(list(cmd), cwd=tmp, env=env, capture_output=True, text=True, timeout=120)
-        assert out.returncode == 0, out.stdout + out.stderr
-        return out.stdout
-
-    run("git", "init", "-q")
-    run("dvc", "init", "-q")
-    stage.main([], declare=True)
-    run("dvc", "commit", "-f", "study/dvc.yaml:auto-pst-hch")
-    lock = yaml.safe_load((tmp / "study" / "dvc.lock").read_text())["stages"]["auto-pst-hch"]
-    assert lock["params"]["params.yaml"]["study"] == STUDY  # the root params.yaml (wdir: ..)
-    assert lock["outs"][0]["path"] == "study/runs/alpha-auto/pst/hch" and lock["outs"][0]["nfiles"] == 6 * 4 + 1
-    from ist.study.inputs import dvc_dir_md5  # how study_rebuilt keys a build: DVC's own directory hash
-
-    assert lock["outs"][0]["md5"] == dvc_dir_md5(tmp / "study" / "runs" / "alpha-auto" / "pst" / "hch")
-    status = run("dvc", "status", "study/dvc.yaml:auto-pst-hch")
-    assert "up to date" in status.lower() or status.strip() == "", status
+    tmp = _project(tmp_path / "proj", monkeypatch)
+    shutil.copytree(unit_run[0] / "study" / "runs", tmp / "study" / "runs")
+    torch.manual_seed(0)
+    save_skill_net(tmp / "data" / "skills" / "skills.pt", SkillNet(17, 3, 6, [16]))  # skills_alone holds them
+    write_study_inputs(tmp)
+    shutil.copy2(ROOT / "study" / "dvc.yaml", tmp / "study" / "dvc.yaml")
+    _run(["git", "init", "-q"], tmp)
+    _run(["dvc", "init", "-q"], tmp)
+    _run(["dvc", "repro", "study/dvc.yaml"], tmp)
+    status = _run(["dvc", "status"], tmp)  # every dvc.yaml of the repository; the default one has not run here
+    assert "WARNING" not in status.stdout + status.stderr and "study/dvc.yaml" not in status.stdout
+    status = _run(["dvc", "status", "study/dvc.yaml"], tmp)
+    assert status.stdout.strip() == "Data and pipelines are up to date." and status.stderr == ""
+    lock = yaml.safe_load((tmp / "study" / "dvc.lock").read_text())["stages"]
+    assert sorted(lock) == ["skills_alone", "tables"]
+    assert lock["tables"]["params"] == {"study/params.yaml": {
+        "study": STUDY, "envs": STUDY_PARAMS["envs"], "transfer.max_steps": 30, "transfer.eval_episodes": 1,
+        "transfer.input_clip": 5.0, "transfer.skill_obs": "terrain"}}  # the study's own params file (wdir: ..)
+    runs = next(d for d in lock["tables"]["deps"] if d["path"] == "study/runs")
+    assert runs["md5"] == dvc_dir_md5(tmp / "study" / "runs") and runs["nfiles"] == 6 * 4 + 1
+    assert not any(d["path"].startswith(("data/", "params.yaml")) for s in lock.values() for d in s["deps"])
+    assert (tmp / "reports" / "study" / "table.md").exists() and (tmp / "reports" / "study" / "skills_alone.md").exists()
+    p = yaml.safe_load((tmp / "params.yaml").read_text())  # an experiment on the default pipeline's params
+    p["transfer"]["max_steps"], p["transfer"]["eval_episodes"] = 20, 3
+    (tmp / "params.yaml").write_text(yaml.safe_dump(p))
+    (tmp / "data" / "diayn" / "policy.pt").write_bytes(b"retrained")  # and on its outputs
+    assert _run(["dvc", "status", "study/dvc.yaml"], tmp).stdout.strip() == "Data and pipelines are up to date."
     (tmp / "study" / "runs" / "alpha-auto" / "pst" / "hch" / LEVELS[0] / "seed0" / "eval.tsv").write_text("x\n")
-    assert "modified" in run("dvc", "status", "study/dvc.yaml:auto-pst-hch")  # a changed output shows
+    assert re.search(r"modified:\s+study/runs\n", _run(["dvc", "status", "study/dvc.yaml"], tmp).stdout)  # a changed run
     # dvc repro's default target, dvc.yaml, holds no study stage; the study's are found only below study/
-    assert "auto-pst-hch" not in run("dvc", "stage", "list", "--name-only").split()
-    assert "study/dvc.yaml:auto-pst-hch" in run("dvc", "stage", "list", "--name-only", "study/dvc.yaml").split()
+    assert not [s for s in _run(["dvc", "stage", "list", "--name-only"], tmp).stdout.split() if "study" in s]
+    assert sorted(_run(["dvc", "stage", "list", "--name-only", "study/dvc.yaml"], tmp).stdout.split()) == [
+        "study/dvc.yaml:skills_alone", "study/dvc.yaml:tables"]
+
+
+def test_ist_study_inputs_writes_the_skills_primitive_skills_and_bound_once(tmp_path, monkeypatch):
+    from ist.study import inputs
+    from ist.study.inputs import dvc_dir_md5, md5
+
+    tmp = _project(tmp_path / "proj", monkeypatch)
+    with pytest.raises(ParamError, match=r"^study/inputs exists and every skill level trained on it: --force"):
+        inputs.command(FIRST)
+    (tmp / "data" / "skills" / "skills.pt").write_bytes(b"another build")
+    inputs.command(FIRST, force=True)
+    rec = json.loads((tmp / "study" / "inputs" / "inputs.json").read_text())
+    assert sorted(rec["md5"]) == ["diayn/policy.pt", "key_states_bound.json", "skills.pt"]
+    assert rec["md5"]["diayn/policy.pt"] == md5(tmp / "data" / "diayn" / "policy.pt")  # a copy, byte for byte
+    assert rec["source"] == {p: dvc_dir_md5(tmp / p) for p in ("data/skills", "data/collect", "data/diayn")}
+    assert inputs.problems(FIRST.inputs) == [] and inputs.matches_source(FIRST.inputs)
+    shutil.rmtree(tmp / "data" / "diayn")
+    shutil.rmtree(tmp / "study" / "inputs")
+    with pytest.raises(SystemExit, match=r"data/diayn/policy\.pt is missing: run the upstream stage first "
+                                         r"\(`dvc repro pretrain_diayn`\)"):
+        inputs.command(FIRST)

@@ -39,7 +39,9 @@ def link_project(tmp: Path) -> Path:
 
 
 def write_study_inputs(tmp: Path) -> dict:
-    """``tmp/study/inputs`` (ist.study.inputs) written from ``tmp``'s data/skills and data/collect; its record."""
+    """``tmp/study/inputs`` (ist.study.inputs) written from ``tmp``'s data/skills, data/collect and data/diayn;
+    its record."""
     from ist.study import inputs
 
-    return inputs.write(tmp / inputs.DIR, skills_dir=tmp / "data" / "skills", collect_dir=tmp / "data" / "collect")
+    return inputs.write(tmp / inputs.DIR, skills_dir=tmp / "data" / "skills", collect_dir=tmp / "data" / "collect",
+                        diayn_dir=tmp / "data" / "diayn")

@@ -1,6 +1,9 @@
 """The study: Table 1 on all nine levels, with seeds and intervals, beside the paper (Fig. 7, Fig. 8).
 
 The study is the transfer stage run at a larger size, unit by unit, its outputs committed to git.
+A study is a :class:`Study` (:mod:`~ist.study.studies`: its params file, runs, inputs and reports;
+:data:`STUDIES` names them, the first by default), apart from the default pipeline's params.yaml and
+data/. :mod:`~ist.study.train` trains its units (``ist study train``, the only writer of its runs).
 One module a task: :mod:`~ist.study.plan` plans it (:func:`units`, :func:`estimate_minutes`),
 :mod:`~ist.study.load` reads what the units wrote (:func:`load_runs`), :mod:`~ist.study.bootstrap`
 gives the intervals, :mod:`~ist.study.tables` the tables (:func:`study_table`, :func:`differences`,
@@ -11,7 +14,7 @@ they are given; the names are re-exported here.
 
 The grid
 --------
-* main grid: the four methods (ist, pst, pss, sac) on the nine Table 1 levels (params.yaml
+* main grid: the four methods (ist, pst, pss, sac) on the nine Table 1 levels (study/params.yaml
   ``envs``: hch, hca, hcu, three levels each), seeds ``study.seeds`` = 0, 1, 2, ``study.episodes`` =
   150 training episodes a run, at the default params (``transfer.alpha: auto``);
 * the temperature arm: the four methods on the ``study.arm_levels`` (hch_d2.2_h0.3, one level) at
@@ -31,7 +34,7 @@ Directory layout (the study runs root, default ``study/runs``)
 
     study/runs/
       alpha-auto/                      the main grid (transfer.alpha: auto)
-        <method>/<family>/             one unit, e.g. alpha-auto/ist/hch/ (a DVC output of its own)
+        <method>/<family>/             one unit, e.g. alpha-auto/ist/hch/ (committed data: ist study train)
           summary.json                 {"method": m, "runs": [the runs' summary rows]}
           <level>/seed<s>/             one run, e.g. hch_d2.2_h0.3/seed0/
             episodes.tsv               episode, step, return, length, success (one row a training episode)
@@ -72,6 +75,7 @@ from ist.study.frames import render_ist_frames  # noqa: F401
 from ist.study.load import Run, load_runs  # noqa: F401
 from ist.study.plan import (MEASURED_MEMBER_STEPS_PER_S, Level, Unit, alpha_dir, episode_cap,  # noqa: F401
                             estimate_minutes, format_alpha, study_levels, units)
+from ist.study.studies import FIRST, STUDIES, Study  # noqa: F401
 from ist.study.tables import (BOOTSTRAP_SENTENCE, DIFFERENCE_COLUMNS, MISSING_CELL, PAPER_EPISODES,  # noqa: F401
                               PAPER_TABLE1, TABLE_COLUMNS, arm_only, beside_paper_markdown, cell_text, coverage,
                               difference_text, differences, differences_markdown, flat_metrics, paper_cell,

@@ -6,11 +6,13 @@ difference with its interval from the same two-level bootstrap
 (:func:`ist.study.bootstrap.bootstrap_difference_ci`). A success rate counts the early episodes, so
 it compares only over as many episodes on both sides: :func:`matched_episodes` cuts each cell's runs
 on both sides to the first episodes both have (a default run's 20 against the study's first 20 of 150).
+:func:`compare_yours` is ``ist study compare``: your runs (data/transfer) beside a study's cells.
 """
 
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 from typing import Iterable, Sequence
 
 import pandas as pd
@@ -18,6 +20,7 @@ import pandas as pd
 from ist.report import METHOD_LABELS
 from ist.study.bootstrap import bootstrap_difference_ci
 from ist.study.load import Run
+from ist.study.studies import FIRST, Study
 from ist.study.tables import by_cell, cell_text, difference_text, study_table, verdict
 
 KEYS = ["alpha", "method", "level"]
@@ -78,3 +81,59 @@ def comparison_markdown(df: pd.DataFrame, side: str = "yours", notes: Sequence[s
                      f"{cell_text(r.study, r.study_low, r.study_high)} ({r.study_seeds} seeds) | first {r.episodes} | "
                      f"{diff}: {verdict(r.ci_low, r.ci_high, above=f'{side} higher', below=f'{side} lower')} |")
     return "\n".join(lines + ([""] + [f"- {n}" for n in notes] if notes else [])) + "\n"
+
+
+def notes(yours: list[Run], study: list[Run], compared: pd.DataFrame, inputs_dir: Path) -> list[str]:
+    """What differs between the two sides beyond seeds and episodes: cells, episode caps, the skills' build."""
+    from ist.study import inputs
+
+    out = []
+    cells = set(zip(compared.alpha, compared.method, compared.level, strict=True))
+    alone = sorted({(r.alpha, r.method, r.level) for r in yours} - cells)
+    if alone:
+        out.append("not in the study (no cell to compare): " + ", ".join(f"{m} {lv} (alpha {a})" for a, m, lv in alone))
+    caps = {(r.alpha, r.method, r.level): r.max_steps for r in study}
+    other_cap = sorted({f"{r.method} {r.level}: {r.max_steps} against {caps[k]}" for r in yours
+                        if (k := (r.alpha, r.method, r.level)) in caps and r.max_steps != caps[k]})
+    if other_cap:
+        out.append("another episode cap (transfer.max_steps or pss_max_steps) than the study's: " + "; ".join(other_cap))
+    if not any(m != "sac" for m in compared.method):  # SAC reads no skills
+        return out
+    if not Path("data/skills").exists():
+        out.append("data/skills is not in this work tree: which build of the skills your skill methods trained on "
+                   "is unknown")
+    else:
+        same = inputs.matches_source(inputs_dir)
+        out.append("your skill methods trained on the study's build of the skills (data/skills and data/collect are "
+                   f"what {inputs_dir} was written from)" if same else
+                   f"your skill methods trained on another build of the skills than the study's ({inputs_dir}): a "
+                   "rebuild on another CPU moves cells too (docs/reproducibility.md)")
+    return out
+
+
+def compare_yours(runs_dir: str | Path = "data/transfer", study: Study = FIRST, out: str | Path | None = None,
+                  params_path: str | Path = "params.yaml") -> pd.DataFrame:
+    """``ist study compare``: your runs below ``runs_dir`` (at ``params_path``'s transfer.alpha) beside ``study``'s
+    cells (:class:`ist.study.studies.Study`, the first by default), printed; ``out``: also a markdown file, and
+    the numbers beside it (.csv)."""
+    from ist.io import write_text
+    from ist.params import ParamError, load
+    from ist.study.load import load_runs
+
+    params = load(params_path)
+    yours = load_runs(runs_dir, alpha=params["transfer"]["alpha"])
+    if not yours:
+        raise ParamError(f"no transfer runs below {runs_dir}: run `dvc repro` (or `dvc exp run`) first, or name "
+                         "another directory with --runs")
+    theirs = load_runs(study.runs)
+    df = cell_comparison(*matched_episodes(yours, theirs), side="yours")
+    if df.empty:
+        arm = study.load_params()["study"]["arm_alpha"]
+        raise ParamError(f"none of the {len(yours)} runs below {runs_dir} is of a study cell (alpha auto or "
+                         f"{arm}, a Table 1 level): nothing to compare")
+    md = comparison_markdown(df, "yours", notes(yours, theirs, df, study.inputs))
+    print(md, end="")
+    if out is not None:
+        write_text(out, md)
+        write_text(Path(out).with_suffix(".csv"), df.to_csv(index=False, float_format="%.6g"))
+    return df

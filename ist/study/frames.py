@@ -11,7 +11,7 @@ from ist.study.plan import episode_cap, format_alpha, study_levels
 
 
 def render_ist_frames(runs: Sequence[Run], params: Mapping[str, Any], out_dir: str | Path, *,
-                      inputs_dir: str | Path = "study/inputs",
+                      inputs_dir: str | Path = "study/inputs", keep_dir: str | Path | None = None,
                       alpha: str = "auto", which: str = "last", n_frames: int = 6) -> list[str]:
     """Fig. 8: frames of the final IST policy on each family (``ist_<level>.png`` strip and ``.gif``).
 
@@ -19,7 +19,9 @@ def render_ist_frames(runs: Sequence[Run], params: Mapping[str, Any], out_dir: s
     (``which="last"``, the family's last level) or on every level (``"all"``), rendered as
     ``stages/tables.py`` does (deterministic policy, skills sampled). Needs the run's
     ``policy.pt`` and the study's skills and key states' bound (``inputs_dir``: ist.study.inputs);
-    whatever is missing is skipped. Returns one line a level: what was written, or why not.
+    whatever is missing is skipped. A level whose two files are in ``keep_dir`` (the frames drawn
+    before) is copied from there, not redrawn: a replay on another CPU rounds into another episode.
+    Returns one line a level: what was written, or why not.
     """
     if which not in ("last", "all"):
         raise ValueError(f"which must be 'last' or 'all', got {which!r}")
@@ -40,6 +42,12 @@ def render_ist_frames(runs: Sequence[Run], params: Mapping[str, Any], out_dir: s
                 notes[lv.name] = f"{lv.name}: skipped, no IST run at alpha {alpha}"
             elif not policy.exists():
                 notes[lv.name] = f"{lv.name}: skipped, {policy} is missing"
+            elif keep_dir is not None and all((Path(keep_dir) / f"ist_{lv.name}{x}").exists() for x in (".png", ".gif")):
+                import shutil
+
+                for x in (".png", ".gif"):
+                    shutil.copy2(Path(keep_dir) / f"ist_{lv.name}{x}", Path(out_dir) / f"ist_{lv.name}{x}")
+                notes[lv.name] = f"{lv.name}: ist_{lv.name}.png, ist_{lv.name}.gif kept (drawn before)"
             else:
                 todo.append((rs[0], policy))
     from ist.study import inputs as study_inputs

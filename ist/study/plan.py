@@ -1,7 +1,8 @@
 """The study's plan: its levels, its units (one method on one family, all seeds) and their time bounds.
 
 The grid, the units and the directory layout are described in :mod:`ist.study`. Everything here is
-a pure function of the loaded params.yaml; ``stages/study_unit.py`` trains a unit from it.
+a pure function of a study's loaded params file (``study/params.yaml``: :class:`ist.study.studies.Study`);
+``ist study train`` (:mod:`ist.study.train`) trains a unit from it.
 """
 
 from __future__ import annotations
@@ -52,7 +53,7 @@ class Level:
 
 
 def study_levels(params: Mapping[str, Any], families: Sequence[str] = FAMILIES) -> list[Level]:
-    """The Table 1 levels of ``families`` from params.yaml ``envs``, in the table's order."""
+    """The Table 1 levels of ``families`` from the params' ``envs``, in the table's order."""
     return [Level(fam, level_name(fam, geom), dict(geom)) for fam in families for geom in params["envs"][fam]["levels"]]
 
 
@@ -117,7 +118,7 @@ def units(params: Mapping[str, Any], *, seeds: Sequence[int] | None = None, epis
           arm_levels: Sequence[str] | None = None, threads: int | None = None) -> list[Unit]:
     """The study's units: ``methods`` x ``families`` at ``alpha: auto``, then the arm at ``arm_alpha``.
 
-    ``params`` is the loaded params.yaml (``envs`` gives the levels; ``transfer.max_steps`` the
+    ``params`` is the study's loaded params file (``envs`` gives the levels; ``transfer.max_steps`` the
     episode caps; ``transfer.eval_episodes`` the evaluation episodes; ``study`` the seeds, episodes,
     arm, threads and the methods trained a level at a time, ``by_level``, where the keywords leave
     them unset). ``arm_alpha=None`` leaves the arm out. The arm's units are one a method and family
@@ -125,7 +126,8 @@ def units(params: Mapping[str, Any], *, seeds: Sequence[int] | None = None, epis
     levels only. Each unit trains ``len(levels) * len(seeds)`` members.
     """
     if "study" not in params:
-        raise ParamError("params.yaml has no study group (study.seeds, study.episodes, ...): see params.yaml")
+        raise ParamError("these params have no study group (study.seeds, study.episodes, ...): a study's own "
+                         "params file holds it (study/params.yaml, ist.params.load_study)")
     st = params["study"]
     seeds = list(st["seeds"] if seeds is None else seeds)
     episodes = int(st["episodes"] if episodes is None else episodes)
@@ -164,14 +166,15 @@ def units(params: Mapping[str, Any], *, seeds: Sequence[int] | None = None, epis
 
 
 def unit_params(params: Mapping[str, Any], unit: Unit) -> dict[str, Any]:
-    """The whole params a unit trains at: ``params`` with :attr:`Unit.transfer_params` in place, validated."""
-    from ist.params import validate
+    """The whole params a unit trains at: ``params`` with :attr:`Unit.transfer_params` in place, validated
+    (the study's params file's schema, :data:`ist.params.STUDY_SCHEMA`)."""
+    from ist.params import STUDY_SCHEMA, validate
 
     out = copy.deepcopy(dict(params))
     out["transfer"] = {**out["transfer"], **unit.transfer_params}
     # the unit's levels of its family (all of them, or the arm's): transfer.env trains every level of envs
     out["envs"][unit.family] = {**out["envs"][unit.family], "levels": [dict(lv.geometry) for lv in unit.levels]}
-    return validate(out)
+    return validate(out, STUDY_SCHEMA, what=f"{unit.name}'s params")
 
 
 def find_unit(params: Mapping[str, Any], name: str) -> Unit:

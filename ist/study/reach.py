@@ -23,6 +23,7 @@ from typing import Any, Iterable, Mapping, Sequence
 import numpy as np
 
 from ist.study.load import Run
+from ist.study.studies import FIRST, Study
 
 COLUMNS = ("method", "alpha", "family", "level", "seed", "success", "final_x", "max_x", "max_rise", "flipped",
            "steps", "obstacle_x", "goal")
@@ -43,13 +44,17 @@ def obstacle(family: str, geometry: Mapping[str, float]) -> tuple[float, str]:
 
 
 def policy_reach(run: Run, params: Mapping[str, Any], *, inputs_dir: str | Path = "study/inputs",
-                 diayn_dir: str | Path = "data/diayn", seed: int = 0) -> dict[str, Any]:
-    """One episode of ``run``'s final policy: a row of :data:`COLUMNS` (x and rise in metres)."""
+                 diayn_dir: str | Path | None = None, seed: int = 0) -> dict[str, Any]:
+    """One episode of ``run``'s final policy: a row of :data:`COLUMNS` (x and rise in metres).
+
+    ``params``: the study's; the skills are the study's (``inputs_dir``, its primitive skills in
+    ``inputs_dir``/diayn unless ``diayn_dir`` says otherwise)."""
     from ist import envs, executor, transfer
     from ist.study.inputs import bound
     from ist.study.plan import episode_cap
 
     tp = params["transfer"]
+    diayn_dir = Path(inputs_dir) / "diayn" if diayn_dir is None else diayn_dir
     agent, _ = transfer.load_policy(run.path / "policy.pt")
     cap = run.max_steps or episode_cap(tp, run.method)
     env = transfer.make_method_env(run.method, run.family, dict(run.geometry), cap,
@@ -112,3 +117,39 @@ def reach_markdown(rows: Sequence[Mapping[str, Any]], level_labels: Mapping[str,
             out.append(f"| {name} | " + " | ".join(cells) + " |")
         out.append("")
     return "\n".join(out)
+
+
+def write_reach(study: Study = FIRST, families: Sequence[str] | None = None) -> None:
+    """``ist study reach``: every run's reach below ``study``'s runs, into its reports (``reach.csv``, ``reach.md``).
+
+    ``families``: only these (the other families' rows already in reach.csv are kept)."""
+    import pandas as pd
+
+    from ist.io import write_text
+    from ist.params import FAMILIES, METHODS, ParamError
+    from ist.report import FAMILY_LABELS, level_label
+    from ist.study import inputs
+    from ist.study.load import load_runs
+    from ist.study.plan import study_levels
+
+    bad = sorted(set(families or []) - set(FAMILIES))
+    if bad:
+        raise ParamError(f"--families: unknown {', '.join(bad)}; allowed: {', '.join(FAMILIES)}")
+    csv, md = study.reports / "reach.csv", study.reports / "reach.md"
+    params = study.load_params()
+    inputs.require(study.inputs, what="ist study reach: ")
+    rows = reach_rows(load_runs(study.runs), params, inputs_dir=study.inputs, families=families, progress=print)
+    if families and csv.exists():  # keep the families not rerun
+        old = pd.read_csv(csv, dtype={"alpha": str})
+        rows = old[~old.family.isin(families)].to_dict("records") + rows
+    levels = study_levels(params)  # Table 1's order
+    order = {lv.name: i for i, lv in enumerate(levels)}
+    methods = {m: i for i, m in enumerate(METHODS)}
+    rows.sort(key=lambda r: (order[r["level"]], r["alpha"], methods[r["method"]], r["seed"]))
+    labels = {lv.name: f"{FAMILY_LABELS[lv.family]} {level_label(lv.geometry)}" for lv in levels}
+    write_text(csv, pd.DataFrame(rows, columns=COLUMNS).to_csv(index=False, float_format="%.4g"))
+    write_text(md, "Final policies, one deterministic episode each: the torso's largest x (and its largest height "
+                   "above its initial 0.7 m), mean over seeds, then how many of those episodes succeeded, and the share "
+                   "of their steps with the torso flipped (never a success) where it is 1 % or more.\n\n"
+               + reach_markdown(rows, labels))
+    print(md.read_text())

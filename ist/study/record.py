@@ -16,9 +16,12 @@ import subprocess
 from pathlib import Path
 from typing import Any
 
-#: What a unit's results are a function of, besides params.yaml: a unit refuses to start while any
-#: of these differs from the commit it would record (``git status``).
-TRAINING_PATH = ("ist", "stages/study_unit.py", "params.yaml", "data/diayn", "study/inputs")
+
+def training_path(study) -> tuple[str, ...]:
+    """What a unit of ``study`` (:class:`ist.study.studies.Study`) is a function of: the code, the study's
+    params file and its inputs. ``ist study train`` refuses to start while any of these differs from the
+    commit it would record (``git status``)."""
+    return ("ist", str(study.params), str(study.inputs))
 
 
 def git(*args: str, cwd: str | Path = ".", strip: bool = True) -> str | None:
@@ -32,7 +35,7 @@ def git(*args: str, cwd: str | Path = ".", strip: bool = True) -> str | None:
     return out.stdout.strip() if strip else out.stdout
 
 
-def uncommitted(paths: tuple[str, ...] = TRAINING_PATH, cwd: str | Path = ".") -> list[str]:
+def uncommitted(paths: tuple[str, ...], cwd: str | Path = ".") -> list[str]:
     """The files among ``paths`` that differ from HEAD or are untracked (``git status --porcelain``); [] outside git."""
     out = git("status", "--porcelain", "--untracked-files=all", "--", *paths, cwd=cwd, strip=False)
     return [line[3:] for line in out.splitlines() if line.strip()] if out else []
@@ -52,7 +55,7 @@ def cpu_model() -> str:
 
 
 def device_name(device: str) -> str:
-    """``cpu``, or the GPU's name when ``device`` (params.yaml's: auto | cpu | cuda) resolves to CUDA."""
+    """``cpu``, or the GPU's name when ``device`` (the params': auto | cpu | cuda) resolves to CUDA."""
     import torch
 
     if device == "cpu" or not torch.cuda.is_available():

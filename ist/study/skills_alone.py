@@ -38,15 +38,17 @@ def _episode(env, skill: int, seed: int, deterministic: bool) -> tuple[bool, flo
 
 
 def skills_alone(params: Mapping[str, Any], *, inputs_dir: str | Path = "study/inputs",
-                 diayn_dir: str | Path = "data/diayn", episodes: int = 3, seed: int = 0) -> list[dict[str, Any]]:
+                 diayn_dir: str | Path | None = None, episodes: int = 3, seed: int = 0) -> list[dict[str, Any]]:
     """One row a (skill set, skill, level): columns :data:`COLUMNS` and the level's ``geometry``; x in metres.
 
-    The skills are the study's (``inputs_dir``: its distilled skills and key states' bound, ist.study.inputs)."""
+    The skills are the study's (``inputs_dir``: its distilled skills, key states' bound and, in ``diayn/`` unless
+    ``diayn_dir`` says otherwise, its primitive skills: ist.study.inputs); ``params`` the study's."""
     from ist import envs, transfer
     from ist.params import level_name, target_levels
     from ist.study.inputs import bound
 
     tp = params["transfer"]
+    diayn_dir = Path(inputs_dir) / "diayn" if diayn_dir is None else diayn_dir
     inputs = bound(inputs_dir, tp["input_clip"])
     cap = tp["max_steps"]["ist"] if isinstance(tp["max_steps"], Mapping) else tp["max_steps"]
     levels = target_levels({**params, "transfer": {**tp, "env": "all"}})

@@ -1,57 +1,56 @@
-"""The study's sensitivity to its skills' build: skill-method levels on skills rebuilt by another CPU.
+"""A study's sensitivity to its skills' build: skill-method levels on skills rebuilt by another CPU (``ist study rebuilt``).
 
 Not part of Table 1. `dvc repro` of collect_states_actions, pca_fastica and distill_skills writes other
 key states and other distilled skills on another CPU (docs/reproducibility.md): the Intel Xeons wrote
-dvc.lock's, the AVX2-only AMD EPYC the ones the study trains on (study/inputs, ist.study.inputs). This
-trains a study level's seeds on the work tree's data/skills and data/collect, exactly as a unit would
-(ist.study.plan, the unit's params, one population of the level's seeds), below study/xeon-skills/runs
-(the study's layout; --out for another build), and compares each cell with the study's: the
-difference and its interval from the study's bootstrap.
-
-    python stages/study_rebuilt.py train ist hch_d2.2_h0.3   # one level's seeds (resumes from its checkpoint)
-    python stages/study_rebuilt.py train ist hch_d2.2_h0.3 --alpha 0.5   # the temperature arm's unit
-    python stages/study_rebuilt.py compare                   # study/xeon-skills/comparison.{csv,md}, differences.csv,
-                                                             # temperature.csv (once an arm level is there)
+dvc.lock's, the AVX2-only AMD EPYC the ones the first study trains on (study/inputs, ist.study.inputs).
+:func:`train` trains a study level's seeds on the work tree's data/skills and data/collect, exactly as a
+unit would (the study's params file, the unit's params, one population of the level's seeds,
+:func:`ist.study.train.train_unit`), below ``<study root>/xeon-skills/runs`` (the study's layout; ``out``
+for another build), and :func:`compare` sets each cell beside the study's: the difference and its
+interval from the study's bootstrap.
 """
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
-import sys
 from pathlib import Path
 
 import pandas as pd
-import torch
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import study_unit  # noqa: E402  (the unit's training loop, unchanged)
+from ist.io import read_json, write_json, write_text
+from ist.params import ParamError
+from ist.study import inputs, plan, record
+from ist.study import train as training
+from ist.study.compare import cell_comparison
+from ist.study.load import Run, load_runs
+from ist.study.studies import FIRST, Study
+from ist.study.tables import cell_text, difference_text, differences, temperature_differences, verdict
 
-from ist import pipeline  # noqa: E402
-from ist.io import read_json, write_json, write_text  # noqa: E402
-from ist.params import ParamError, load  # noqa: E402
-from ist.study import inputs, plan, record  # noqa: E402
-from ist.study.compare import cell_comparison  # noqa: E402
-from ist.study.load import Run, load_runs  # noqa: E402
-from ist.study.tables import cell_text, difference_text, differences, temperature_differences, verdict  # noqa: E402
-
-OUT = Path("study/xeon-skills")
+BUILD = "xeon-skills"  # the other build's directory below the study's root
 COLUMNS = ("method", "level", "alpha", "seeds", "rebuilt", "rebuilt_low", "rebuilt_high", "study", "study_low",
            "study_high", "difference", "ci_low", "ci_high")
 
 
+def default_out(study: Study = FIRST) -> Path:
+    """Where a study's other build goes: ``<root>/xeon-skills`` (``study/xeon-skills``)."""
+    return study.root / BUILD
+
+
 def inputs_record() -> dict:
     """What the work tree's rebuilt inputs are: their DVC directory hashes, and the CPU that trains on them."""
+    import torch
+
     return {"cpu": record.cpu_model(), "torch_cpu_capability": torch.backends.cpu.get_cpu_capability(),
             "source": {p: inputs.dvc_dir_md5(p) for p in ("data/skills", "data/collect")}}
 
 
-def train(method: str, level: str, out: Path = OUT, alpha: str = "auto") -> Path:
+def train(method: str, level: str, out: Path | None = None, alpha: str = "auto", study: Study = FIRST) -> Path:
     """Train ``level``'s seeds of ``method`` (a skill method) on the work tree's rebuilt inputs, below ``out``/runs.
 
     ``alpha`` picks the unit: ``auto`` (the main grid's) or the temperature arm's fixed value (``0.5``).
     """
-    params = load()
+    out = default_out(study) if out is None else Path(out)
+    params = study.load_params()
     try:
         alpha = plan.format_alpha(alpha)
     except ValueError as e:
@@ -59,14 +58,14 @@ def train(method: str, level: str, out: Path = OUT, alpha: str = "auto") -> Path
     unit = plan.find_unit(params, f"{alpha}-{method}-{level.split('_')[0]}")
     lv = [x for x in unit.levels if x.name == level]
     if unit.method == "sac" or not lv:
-        raise ParamError(f"study_rebuilt: a skill method (ist, pst, pss) and one of its unit's levels "
+        raise ParamError(f"ist study rebuilt: a skill method (ist, pst, pss) and one of its unit's levels "
                          f"({', '.join(x.name for x in unit.levels)}), got {method} {level}")
-    dirty = record.uncommitted()
+    dirty = record.uncommitted((*record.training_path(study), "data/diayn"))  # PST, PSS: the work tree's skills
     if dirty:
         raise ParamError(f"the training code differs from HEAD ({', '.join(dirty[:5])}): commit it first")
-    if inputs.matches_source():
-        raise ParamError(f"the work tree's skills are the build {inputs.DIR} was written from: "
-                         "train the study's unit instead (stages/study_unit.py)")
+    if inputs.matches_source(study.inputs):
+        raise ParamError(f"the work tree's skills are the build {study.inputs} was written from: "
+                         f"train the study's unit instead (`ist study train {unit.name}`)")
     rec = inputs_record()
     if (out / "inputs.json").exists():
         if read_json(out / "inputs.json")["source"] != rec["source"]:
@@ -74,8 +73,8 @@ def train(method: str, level: str, out: Path = OUT, alpha: str = "auto") -> Path
                              "one build a directory (--out)")
     else:
         write_json(out / "inputs.json", rec)
-    return study_unit.train_unit(params, dataclasses.replace(unit, levels=tuple(lv), shards=1), root=out / "runs",
-                                 inputs_dir=None)
+    return training.train_unit(params, dataclasses.replace(unit, levels=tuple(lv), shards=1), root=out / "runs",
+                               inputs_dir=None)
 
 
 def comparison(rebuilt: list[Run], study: list[Run]) -> pd.DataFrame:
@@ -141,13 +140,15 @@ def comparison_markdown(df: pd.DataFrame, build: dict, ranks: pd.DataFrame | Non
     return "\n".join(lines) + "\n"
 
 
-def compare(out: Path = OUT, study_root: Path = study_unit.ROOT) -> pd.DataFrame:
-    """Write ``out``/comparison.csv and comparison.md from the rebuilt runs below ``out``/runs."""
+def compare(out: Path | None = None, study: Study = FIRST) -> pd.DataFrame:
+    """Write ``out``/comparison.csv and comparison.md (differences.csv, temperature.csv) from the rebuilt runs below
+    ``out``/runs, beside ``study``'s."""
+    out = default_out(study) if out is None else Path(out)
     if not (out / "inputs.json").exists():
-        raise ParamError(f"{out}/inputs.json is missing: train a level first (python stages/study_rebuilt.py train ...)")
-    rebuilt, study = load_runs(out / "runs"), load_runs(study_root)  # read once, for all three tables
-    df, ranks = comparison(rebuilt, study), ranking(rebuilt, study)
-    temps = temperature(rebuilt, study, load()["study"]["arm_alpha"])
+        raise ParamError(f"{out}/inputs.json is missing: train a level first (ist study rebuilt train ...)")
+    rebuilt, theirs = load_runs(out / "runs"), load_runs(study.runs)  # read once, for all three tables
+    df, ranks = comparison(rebuilt, theirs), ranking(rebuilt, theirs)
+    temps = temperature(rebuilt, theirs, study.load_params()["study"]["arm_alpha"])
     df.to_csv(out / "comparison.csv", index=False)
     ranks.to_csv(out / "differences.csv", index=False)
     if len(temps):
@@ -155,24 +156,3 @@ def compare(out: Path = OUT, study_root: Path = study_unit.ROOT) -> pd.DataFrame
     write_text(out / "comparison.md", comparison_markdown(df, read_json(out / "inputs.json"), ranks, temps))
     print(df.to_string(index=False))
     return df
-
-
-def cli(argv: list[str]) -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    sub = ap.add_subparsers(dest="cmd", required=True)
-    t = sub.add_parser("train", help="one level's seeds of a skill method on the rebuilt inputs")
-    t.add_argument("method", choices=["ist", "pst", "pss"])
-    t.add_argument("level", help="a study level, e.g. hch_d2.2_h0.3")
-    t.add_argument("--alpha", default="auto", help="the unit's temperature: auto, or the arm's (0.5)")
-    t.add_argument("--out", type=Path, default=OUT, help=f"where this build's runs go (default {OUT})")
-    c = sub.add_parser("compare", help=f"write {OUT}/comparison.{{csv,md}}")
-    c.add_argument("--out", type=Path, default=OUT, help=f"the build's directory (default {OUT})")
-    a = ap.parse_args(argv)
-    if a.cmd == "train":
-        pipeline.run_stage(train, a.method, a.level, a.out, a.alpha)
-    else:
-        pipeline.run_stage(compare, a.out)
-
-
-if __name__ == "__main__":
-    cli(sys.argv[1:])
