@@ -12,6 +12,8 @@ stages:
       - ist/rollout.py
       - ist/collect.py
       - ist/ica.py
+      - ist/authors.py
+      - data/authors        # pretrain.source: authors imports the authors' skills from here
     params:
       - seed
       - device
@@ -113,6 +115,8 @@ stages:
       - ist/distill.py
       - ist/diayn.py
       - ist/params.py
+      - ist/authors.py
+      - data/authors       # ist_published composes IcaNet.115.pt
       - data/diayn
       - data/skills
       - data/collect       # the key states S~ bound every skill method's inputs (transfer.input_clip)
@@ -122,6 +126,7 @@ stages:
       - compile
       - transfer
       - envs
+      - ica.n_components   # bias composes IST's |Z^| zero skills
     outs:
       - data/transfer/${item.method}:
           persist: true
@@ -137,6 +142,7 @@ stages:
       - ist/gl.py
       - ist/transfer.py
       - ist/diayn.py
+      - ist/authors.py
       - data/transfer
       - data/diayn
       - data/skills

@@ -499,6 +499,71 @@ def independent_skills(path: str | Path = DEFAULT_INDEPENDENT) -> AuthorsPolicy:
     return _policy(mu, root.parameters.get("log_std"), 3, Path(path).name)
 
 
+# --------------------------------------------------------------------------- the skills in the pipeline
+
+SOURCE_OBS_DIM = 17  # HalfCheetah-v5's observation, the first 17 floats of every target env's
+
+
+class JointsActor(nn.Module):
+    """An :class:`AuthorsPolicy` on the project's skill input ``[source obs (17), one-hot]``: it reads obs[:8]."""
+
+    def __init__(self, policy: AuthorsPolicy) -> None:
+        super().__init__()
+        self.policy = policy
+
+    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return self.policy(torch.cat([x[..., :N_JOINTS], x[..., SOURCE_OBS_DIM:]], dim=-1))
+
+
+class ImportedSkills:
+    """The authors' primitive skills behind the interface the pipeline uses for DIAYN's (``ist.diayn.load_skills``).
+
+    ``actor(x)`` gives the Gaussian's (mean, log_std) on ``[obs (17), one-hot]``; ``act`` samples it
+    (``mean + std * noise``, from the object's own generator) or gives the mean, **unbounded**: the
+    authors' policy had no squashing (the simulator clamps a control to [-1, 1]; the transfer's
+    composition clips). ``squash = False`` says so to the code that would apply DIAYN's tanh.
+    """
+
+    squash = False
+
+    def __init__(self, policy: AuthorsPolicy, seed: int = 0) -> None:
+        self.actor = JointsActor(policy).eval()
+        self.n_skills, self.act_dim = policy.n_skills, policy.act_dim
+        self.device = torch.device("cpu")
+        self.generator = torch.Generator().manual_seed(int(seed))
+
+    @torch.no_grad()
+    def act(self, obs: np.ndarray, deterministic: bool = False) -> np.ndarray:
+        """Action(s) for ``[obs, one-hot]`` rows, shape (act_dim,) or (B, act_dim), float32, unbounded."""
+        o = torch.as_tensor(np.asarray(obs, dtype=np.float32))
+        single = o.dim() == 1
+        mean, log_std = self.actor(o.unsqueeze(0) if single else o)
+        a = mean if deterministic else mean + log_std.exp() * torch.randn(mean.shape, generator=self.generator)
+        a = a.numpy()
+        return a[0] if single else a
+
+
+def policy_record(path: str | Path = DEFAULT_PRIMITIVE) -> dict[str, Any]:
+    """What ``data/diayn/policy.pt`` holds when ``pretrain.source: authors``: the skills' tensors and provenance.
+
+    Plain tensors and numbers (it loads with ``weights_only=True``); :func:`load_record` rebuilds the skills.
+    """
+    policy = primitive_skills(path)
+    return {"source": "authors", "file": Path(path).name, "sha256": sha256(path), "n_skills": policy.n_skills,
+            "act_dim": policy.act_dim, "layers": [[lin.weight.detach().clone(), lin.bias.detach().clone()]
+                                                  for lin in policy.layers],
+            "log_std": policy.log_std.clone()}
+
+
+def load_record(d: dict[str, Any], seed: int = 0) -> ImportedSkills:
+    """The :class:`ImportedSkills` of a :func:`policy_record` (its sha256 is the published file's)."""
+    if d.get("sha256") != KNOWN_SHA256.get(d.get("file", "")):
+        raise CheckpointError(f"policy.pt names {d.get('file')!r} with sha256 {d.get('sha256')}, not a published "
+                              "checkpoint's: rerun the pretrain stage with pretrain.source: authors")
+    policy = AuthorsPolicy([(w, b) for w, b in d["layers"]], d["log_std"], d["file"])
+    return ImportedSkills(policy, seed=seed)
+
+
 def main(argv: list[str] | None = None) -> int:
     """``inspect PATH [PATH...]``: print each file's summary as JSON (a list for several); 2 on any error."""
     parser = argparse.ArgumentParser(prog="ist.authors", description=__doc__.splitlines()[0])

@@ -188,35 +188,38 @@ def rollout(env: gym.Env, act: Callable[[np.ndarray], np.ndarray], seed: int) ->
 
 @torch.no_grad()
 def evaluate_skills(
-    make_env: Callable[[], gym.Env], agent: SAC, disc: Discriminator, n_skills: int, episodes: int,
+    make_env: Callable[[], gym.Env], agent: SAC, disc: Discriminator | None, n_skills: int, episodes: int,
     seed: int, deterministic: bool = True,
 ) -> dict[str, Any]:
     """Fresh rollouts of every skill: discriminator accuracy over their states, per-skill velocity.
 
     Returns ``accuracy`` (share of visited states whose argmax q(z|s) is the skill that visited
-    them), ``per_skill`` rows (accuracy, mean forward velocity, final torso x) and ``traces``
-    (torso x and height of each skill's first episode, for the skills figure).
+    them; None without a discriminator: the authors' imported skills), ``per_skill`` rows (accuracy,
+    mean forward velocity, final torso x) and ``traces`` (torso x and height of each skill's first
+    episode, for the skills figure).
     """
     correct = total = 0
     per_skill, traces = [], []
-    device = next(disc.parameters()).device
     for z in range(n_skills):
         env = SkillEnv(make_env(), n_skills, skill=z)
         accs, vels, final_x = [], [], []
         for ep in range(episodes):
             r = rollout(env, lambda o: agent.act(o, deterministic=deterministic), seed=seed + 1000 * z + ep)
-            pred = disc(torch.as_tensor(r["next_obs"], dtype=torch.float32, device=device)).argmax(-1).cpu().numpy()
-            correct += int((pred == z).sum())
-            total += len(pred)
-            accs.append(float((pred == z).mean()))
+            if disc is not None:
+                device = next(disc.parameters()).device
+                pred = disc(torch.as_tensor(r["next_obs"], dtype=torch.float32, device=device)).argmax(-1).cpu().numpy()
+                correct += int((pred == z).sum())
+                total += len(pred)
+                accs.append(float((pred == z).mean()))
             vels.append(float(r["x_velocity"].mean()))
             final_x.append(float(r["x"][-1] - r["x"][0]))
             if ep == 0:
                 traces.append({"skill": z, "x": r["x"], "z": r["z"]})
         env.close()
-        per_skill.append({"skill": z, "accuracy": float(np.mean(accs)), "velocity": float(np.mean(vels)),
-                          "distance": float(np.mean(final_x))})
-    return {"accuracy": correct / max(total, 1), "per_skill": per_skill, "traces": traces}
+        per_skill.append({"skill": z, "accuracy": float(np.mean(accs)) if accs else None,
+                          "velocity": float(np.mean(vels)), "distance": float(np.mean(final_x))})
+    return {"accuracy": correct / max(total, 1) if disc is not None else None, "per_skill": per_skill,
+            "traces": traces}
 
 
 @torch.no_grad()
@@ -239,12 +242,22 @@ MOVING = 1.0  # m/s: a skill "moves" when |mean forward velocity| reaches this o
 
 
 def skill_metrics(ev: dict[str, Any], ev_sampled: dict[str, Any]) -> dict[str, float]:
-    """Flat metrics of :func:`evaluate_skills` results (deterministic and sampled actions)."""
-    metrics: dict[str, float] = {"disc_accuracy": ev["accuracy"], "disc_accuracy_sampled": ev_sampled["accuracy"],
-                                 "moving_skills": sum(abs(r["velocity"]) >= MOVING for r in ev["per_skill"])}
+    """Flat metrics of :func:`evaluate_skills` results (deterministic and sampled actions).
+
+    Without a discriminator (imported skills) the accuracies are left out, and the sampled actions'
+    velocity and distance are given beside the means' (``skill<z>_velocity_sampled``).
+    """
+    metrics: dict[str, float] = {"moving_skills": sum(abs(r["velocity"]) >= MOVING for r in ev["per_skill"])}
+    if ev["accuracy"] is not None:
+        metrics = {"disc_accuracy": ev["accuracy"], "disc_accuracy_sampled": ev_sampled["accuracy"], **metrics}
     for row in ev["per_skill"]:
         for key in ("velocity", "distance", "accuracy"):
-            metrics[f"skill{row['skill']}_{key}"] = row[key]
+            if row[key] is not None:
+                metrics[f"skill{row['skill']}_{key}"] = row[key]
+    if ev["accuracy"] is None:
+        for row in ev_sampled["per_skill"]:
+            for key in ("velocity", "distance"):
+                metrics[f"skill{row['skill']}_{key}_sampled"] = row[key]
     return metrics
 
 
@@ -339,10 +352,19 @@ def save_skills(path, agent: DIAYNAgent, pre: dict) -> None:
 
 
 def load_skills(path, *, seed: int = 0, device: str = "auto") -> tuple[SAC, int]:
-    """Rebuild the DIAYN skill policy pi(a|s,z) from data/diayn/policy.pt: (agent, n_skills)."""
+    """Rebuild the skill policy pi(a|s,z) from data/diayn/policy.pt: (agent, n_skills).
+
+    The agent acts with ``act(obs, deterministic)`` and its ``actor(x)`` gives (mean, log_std). With
+    ``pretrain.source: authors`` it is :class:`ist.authors.ImportedSkills` (the authors' six skills,
+    unbounded, ``squash = False``); DIAYN's is a :class:`SAC` whose actions are tanh-squashed.
+    """
     from ist.io import load_torch
 
     d = load_torch(path / "policy.pt")
+    if d.get("source") == "authors":
+        from ist import authors
+
+        return authors.load_record(d, seed=seed), int(d["n_skills"])
     cfg = SACConfig(hidden_sizes=tuple(d["hidden_sizes"]), buffer_size=1, compile=False, device=device)
     agent = SAC(d["obs_dim"], d["act_dim"], cfg, seed=seed)
     agent.actor.load_state_dict(d["actor"])

@@ -41,9 +41,17 @@ def plot_skills(traces: Sequence[dict], path: str | Path, dt: float = 0.05) -> P
 
 
 def plot_skill_length(rows: Sequence[dict], n_skills: int, path: str | Path, moving: float = 1.0) -> Path:
-    """Each skill's mean forward velocity (and the discriminator's accuracy) against pretraining steps."""
+    """Each skill's mean forward velocity (and the discriminator's accuracy) against pretraining steps.
+
+    No rows (skills imported with ``pretrain.source: authors``, not trained): a figure that says so.
+    """
     steps = np.array([r["steps"] for r in rows], dtype=float)
     fig, ax = plt.subplots(figsize=(7, 4))
+    if not rows:
+        ax.text(0.5, 0.5, "no pretraining here: the skills were imported\n(pretrain.source: authors)",
+                ha="center", va="center", transform=ax.transAxes)
+        ax.set_axis_off()
+        return _save(fig, path)
     for z in range(n_skills):
         ax.plot(steps, [float(r[f"skill{z}_velocity"]) for r in rows], "o-", label=f"skill {z}")
     for v in (-moving, moving):

@@ -13,6 +13,12 @@ only in what the policy's output means, which is a Gymnasium wrapper around the 
   constant in the scores, so the actor's gradient is zero almost everywhere, and the entropy
   target acts on the scores rather than on the choice. A discrete policy would not have it.
 - ``sac``: the raw action space, learning from scratch.
+- ``ist_published`` (beyond the paper): ``ist`` composing the authors' published independent skills
+  (``data/authors/IcaNet.115.pt``) as they are, with their means (their std was never trained); only
+  with ``pretrain.source: authors``. Their actions are at most 0.0055 in size, so the composite is
+  clip(b) plus at most 0.017 a joint.
+- ``bias`` (beyond the paper): ``ist`` with every skill action 0, so the composite is clip(b) on all
+  six joints, on the same [alpha, b] output as ``ist``. It needs no skills: what do the skills add?
 
 The policy's output is in (-1, 1) because the SAC policy is tanh-squashed, which is exactly the
 authors' (-1, 1) range for alpha and b.
@@ -33,11 +39,12 @@ import numpy as np
 import torch
 
 from ist import envs
-from ist.params import level_name
+from ist.params import ALL_METHODS, level_name
 from ist.rollout import rollout
 from ist.sac import SAC, PopulationSAC, SACConfig, train_population
 
-METHODS = ("ist", "pst", "pss", "sac")
+METHODS = ALL_METHODS  # ist, pst, pss, sac (the paper's), ist_published, bias
+COMPOSING = ("ist", "pst", "ist_published", "bias")  # the methods whose policy outputs [alpha, b]
 
 
 def compose(weights_and_bias: np.ndarray, skill_actions: np.ndarray) -> np.ndarray:
@@ -50,8 +57,11 @@ def compose(weights_and_bias: np.ndarray, skill_actions: np.ndarray) -> np.ndarr
 
 
 def select(scores: np.ndarray, skill_actions: np.ndarray) -> np.ndarray:
-    """PSS: the action of the skill with the highest score, unchanged."""
-    return skill_actions[int(np.argmax(scores))]
+    """PSS: the action of the skill with the highest score, clipped to the control range [-1, 1].
+
+    DIAYN's skills act in (-1, 1) already (unchanged by the clip); the authors' skills are unbounded.
+    """
+    return np.clip(skill_actions[int(np.argmax(scores))], -1.0, 1.0)
 
 
 class InputBound:
@@ -116,11 +126,11 @@ class SkillSet:
     ``forward(x)`` maps ``[obs, onehot]`` rows to a Gaussian ``(mean, std)``; ``bound(u, onehot)``
     maps the Gaussian sample to the skill's action (tanh for DIAYN skills, the fitted range for
     distilled ones); ``inputs`` (an :class:`InputBound`) bounds the observations first, the same
-    rule for every skill set.
+    rule for every skill set (None only for skills that read no input: ``bias``).
     """
 
     def __init__(self, forward: Callable[[torch.Tensor], tuple[torch.Tensor, torch.Tensor]], k: int, n: int,
-                 bound: Callable[[torch.Tensor, torch.Tensor], torch.Tensor], inputs: InputBound,
+                 bound: Callable[[torch.Tensor, torch.Tensor], torch.Tensor], inputs: InputBound | None,
                  device: torch.device | str = "cpu"):
         self.forward, self.k, self.n, self.bound, self.inputs = forward, k, n, bound, inputs
         self.device = torch.device(device)
@@ -133,7 +143,10 @@ class SkillSet:
         Also ``max_abs_zscore`` and ``max_abs_raw`` (M,): each row's largest input z-score (before
         the input bound) and largest skill action before ``bound``.
         """
-        bounded, zmax = self.inputs(source_obs)
+        if self.inputs is None:  # skills that read no input (bias): nothing to bound, no z-score to log
+            bounded, zmax = np.asarray(source_obs, dtype=np.float64), np.full(len(source_obs), np.nan)
+        else:
+            bounded, zmax = self.inputs(source_obs)
         obs = torch.as_tensor(bounded, dtype=torch.float32, device=self.device)
         M = obs.shape[0]
         x = torch.cat([obs.repeat_interleave(self.k, 0), self.onehots.repeat(M, 1)], dim=1)
@@ -156,8 +169,31 @@ def primitive_skills(diayn_dir: str | Path, inputs: InputBound, device: str = "c
         mean, log_std = actor(x)
         return mean, log_std.exp()
 
-    return SkillSet(forward, n_skills, agent.act_dim, bound=lambda u, _: torch.tanh(u), inputs=inputs,
-                    device=agent.device)
+    # DIAYN's skills are tanh-squashed like SAC; the authors' act unbounded (the composition clips)
+    bound = (lambda u, _: torch.tanh(u)) if getattr(agent, "squash", True) else (lambda u, _: u)
+    return SkillSet(forward, n_skills, agent.act_dim, bound=bound, inputs=inputs, device=agent.device)
+
+
+def published_skills(inputs: InputBound, path: str | Path | None = None) -> SkillSet:
+    """The authors' three published independent skills (IcaNet.115.pt), acting with their means, unbounded."""
+    from ist import authors
+
+    actor = authors.JointsActor(authors.independent_skills(*([path] if path else []))).eval()
+
+    def forward(x: torch.Tensor):
+        mean, _ = actor(x)
+        return mean, torch.zeros_like(mean)  # the means: their std (log_std 0) was never trained
+
+    return SkillSet(forward, actor.policy.n_skills, actor.policy.act_dim, bound=lambda u, _: u, inputs=inputs)
+
+
+def zero_skills(k: int, n: int = 6) -> SkillSet:
+    """``k`` skills whose every action is 0 (the ``bias`` method): the composite is clip(b) on every joint."""
+    def forward(x: torch.Tensor):
+        zero = torch.zeros(x.shape[0], n, dtype=x.dtype, device=x.device)
+        return zero, zero
+
+    return SkillSet(forward, k, n, bound=lambda u, _: u, inputs=None)
 
 
 def independent_skills(skills_dir: str | Path, inputs: InputBound, device: str = "cpu") -> SkillSet:
@@ -174,16 +210,23 @@ def independent_skills(skills_dir: str | Path, inputs: InputBound, device: str =
 
 
 def load_skills(method: str, *, inputs: InputBound | None = None, skills_dir=None, diayn_dir=None,
-                device: str = "cpu") -> SkillSet | None:
-    """The skills a method composes or selects (None for ``sac``), their inputs bounded by ``inputs``."""
+                device: str = "cpu", bias_skills: int = 3) -> SkillSet | None:
+    """The skills a method composes or selects (None for ``sac``), their inputs bounded by ``inputs``.
+
+    ``bias_skills``: how many (zero) skills ``bias`` composes, IST's |Z^| (``ica.n_components``).
+    """
     if method not in METHODS:
         raise ValueError(f"transfer.methods: unknown method {method!r}; allowed: {', '.join(METHODS)}")
     if method == "sac":
         return None
+    if method == "bias":
+        return zero_skills(bias_skills)
     if inputs is None:
         raise ValueError(f"{method}: the skills need an InputBound (ist.transfer.source_state_bound)")
     if method == "ist":
         return independent_skills(skills_dir, inputs, device)
+    if method == "ist_published":
+        return published_skills(inputs)
     return primitive_skills(diayn_dir, inputs, device)
 
 
@@ -267,7 +310,7 @@ def batch_skill_actions(wrappers: Sequence[SkillActionWrapper], members: Sequenc
 def make_method_env(method: str, family: str, geometry: dict, max_steps: int, *, skills: SkillSet | None = None,
                     inputs: InputBound | None = None, skills_dir: str | Path | None = None,
                     diayn_dir: str | Path | None = None, skill_obs: str = "terrain", device: str = "cpu",
-                    **make_kw: Any) -> gym.Env:
+                    bias_skills: int = 3, **make_kw: Any) -> gym.Env:
     """The target env as the method's policy sees it; ``skills`` (else loaded from the dirs) may be shared."""
     if method not in METHODS:
         raise ValueError(f"transfer.methods: unknown method {method!r}; allowed: {', '.join(METHODS)}")
@@ -275,8 +318,9 @@ def make_method_env(method: str, family: str, geometry: dict, max_steps: int, *,
     if method == "sac":
         return env
     if skills is None:
-        skills = load_skills(method, inputs=inputs, skills_dir=skills_dir, diayn_dir=diayn_dir, device=device)
-    return SkillActionWrapper(env, skills, "select" if method == "pss" else "compose", skill_obs=skill_obs)
+        skills = load_skills(method, inputs=inputs, skills_dir=skills_dir, diayn_dir=diayn_dir, device=device,
+                             bias_skills=bias_skills)
+    return SkillActionWrapper(env, skills, "compose" if method in COMPOSING else "select", skill_obs=skill_obs)
 
 
 def sac_config(tp: dict, device: str, compile: bool = True) -> SACConfig:
@@ -320,7 +364,7 @@ def run_seed(seed: int, level: str) -> int:
 
 def run_population(method: str, runs: Sequence[tuple[str, dict, int]], tp: dict, *, inputs: InputBound | None = None,
                    skills_dir=None, diayn_dir=None, device: str = "auto", compile: bool = True,
-                   checkpoint_path=None, progress: str | None = None) -> list[dict[str, Any]]:
+                   checkpoint_path=None, progress: str | None = None, bias_skills: int = 3) -> list[dict[str, Any]]:
     """Several transfer runs of one method trained together, one :class:`ist.sac.PopulationSAC` member each.
 
     ``runs`` lists ``(family, geometry, seed)``; member ``i`` trains on its own env, its generators
@@ -338,7 +382,8 @@ def run_population(method: str, runs: Sequence[tuple[str, dict, int]], tp: dict,
     if not runs:
         raise ValueError("run_population needs at least one (family, geometry, seed) run")
     max_steps = tp["max_steps"][method] if isinstance(tp["max_steps"], dict) else tp["max_steps"]
-    skills = load_skills(method, inputs=inputs, skills_dir=skills_dir, diayn_dir=diayn_dir, device="cpu")
+    skills = load_skills(method, inputs=inputs, skills_dir=skills_dir, diayn_dir=diayn_dir, device="cpu",
+                         bias_skills=bias_skills)
     envs_ = [make_method_env(method, family, geometry, max_steps, skills=skills, skill_obs=tp["skill_obs"])
              for family, geometry, _ in runs]
     dims = {(e.observation_space.shape[0], e.action_space.shape[0]) for e in envs_}

@@ -4,21 +4,45 @@ Outputs: data/diayn/{policy.pt, discriminator.pt} (git-tracked: the pretrained s
 the repository); reports/diayn.json (flat metrics: discriminator accuracy, every skill's velocity
 and distance over a deterministic 250-step rollout); reports/plots/diayn.tsv (training log);
 reports/diayn_length.tsv (the skills at every milestone). The tables stage draws their figures,
-so that no plotting change retrains the skills.
+so that no plotting change retrains the skills. With ``pretrain.source: authors`` it imports the
+authors' six published skills instead (data/authors; seconds): data/diayn/policy.pt only.
 """
 
 from pathlib import Path
 
-from ist import diayn, pipeline
-from ist.io import read_json, write_json, write_tsv
+from ist import authors, diayn, pipeline
+from ist.io import read_json, save_torch, write_json, write_tsv
 from ist.params import load
 
 OUT = Path("data/diayn")
 
 
+def import_authors(pre: dict, seed: int) -> None:
+    """``pretrain.source: authors``: the authors' six skills into data/diayn (no training), measured as ours are.
+
+    No discriminator and no milestones (nothing was trained here): reports/plots/diayn.tsv and
+    reports/diayn_length.tsv are written with their header only.
+    """
+    with pipeline.output_dir(OUT) as out:
+        save_torch(out / "policy.pt", authors.policy_record())
+    skills, n = diayn.load_skills(OUT, seed=seed + 1)
+    make_env = lambda: diayn.make_source_env(diayn.EVAL_STEPS)  # noqa: E731
+    ev = diayn.evaluate_skills(make_env, skills, None, n, pre["eval_episodes"], seed=seed + 1)
+    ev_sampled = diayn.evaluate_skills(make_env, skills, None, n, pre["eval_episodes"], seed=seed + 1,
+                                       deterministic=False)
+    write_json("reports/diayn.json", diayn.skill_metrics(ev, ev_sampled))
+    write_tsv("reports/plots/diayn.tsv", [], ["episode", "return", "disc_accuracy", "entropy"])
+    write_tsv("reports/diayn_length.tsv", [], ["steps"])
+    speeds = ", ".join(f"{r['velocity']:+.3f}" for r in ev_sampled["per_skill"])
+    print(f"pretrain_diayn: imported the authors' {n} skills ({authors.DEFAULT_PRIMITIVE.name}); "
+          f"forward velocity, sampled: {speeds} m/s")
+
+
 def main() -> None:
     params = load()
     pre, seed = params["pretrain"], params["seed"]
+    if pre["source"] == "authors":
+        return import_authors(pre, seed)
     n, episodes = pre["n_skills"], pre["eval_episodes"]
     ckpt = pipeline.checkpoint_path("pretrain_diayn", pre, seed)
     # Train to each milestone in turn (each resumes the last), measuring the skills there; the rows

@@ -20,10 +20,12 @@ def test_compose_is_weighted_sum_plus_bias_clipped():
     np.testing.assert_allclose(compose(np.array([-1.0, -1.0, -1.0]), np.ones((2, 3))), [-1.0] * 3)
 
 
-def test_select_returns_exactly_the_chosen_skill_action():
-    skill_actions = np.arange(12.0).reshape(4, 3)
-    assert select(np.array([0.1, 0.9, -0.3, 0.2]), skill_actions).tolist() == [3.0, 4.0, 5.0]
+def test_select_returns_exactly_the_chosen_skill_action_clipped_to_the_control_range():
+    skill_actions = np.linspace(-0.9, 0.9, 12).reshape(4, 3)
+    np.testing.assert_array_equal(select(np.array([0.1, 0.9, -0.3, 0.2]), skill_actions), skill_actions[1])
     np.testing.assert_array_equal(select(np.array([-1.0, -0.9, -0.95, -0.99]), skill_actions), skill_actions[1])
+    unbounded = np.array([[1.7, -0.2, -3.0], [0.5, 0.5, 0.5]])  # the authors' skills: unsquashed means
+    assert select(np.array([0.9, 0.1]), unbounded).tolist() == [1.0, -0.2, -1.0]
 
 
 def _fake_skills(k: int, n: int) -> SkillSet:
@@ -238,3 +240,60 @@ def test_runs_trained_as_one_population_match_runs_alone(method, tmp_path):
         for name, p in alone["agent"].actor.state_dict().items():
             wtol = 1e-4 if method != "pst" else 2e-2
             torch.testing.assert_close(r["agent"].actor.state_dict()[name], p, rtol=wtol, atol=wtol)
+
+
+def _unbounded_inputs() -> InputBound:
+    return InputBound(np.zeros(17), np.ones(17), float("inf"))
+
+
+def test_bias_sends_clip_b_to_every_joint_whatever_the_weights():
+    from ist.transfer import make_method_env
+
+    env = make_method_env("bias", "hch", {"d": 2.2, "h": 0.3}, 50, bias_skills=3)
+    assert env.action_space.shape == (4,)  # IST's [alpha_1..alpha_3, b]
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    for b in (-0.7, 0.0, 0.4, 0.95):
+        action = np.concatenate([rng.uniform(-1, 1, 3), [b]])
+        *_, info = env.step(action)
+        assert np.array_equal(info["env_action"], np.full(6, b))
+    env.close()
+
+
+def test_ist_published_moves_every_joint_by_b_plus_at_most_0_017():
+    """The published independent skills' actions are at most 0.0055: three of them, weighted in (-1, 1), add < 0.017."""
+    from ist.transfer import make_method_env
+
+    env = make_method_env("ist_published", "hcu", {"h": 0.3}, 200, inputs=_unbounded_inputs(), skill_obs="world")
+    assert env.action_space.shape == (4,)
+    env.reset(seed=1)
+    rng = np.random.default_rng(1)
+    worst = 0.0
+    for _ in range(200):
+        action = rng.uniform(-1, 1, 4)
+        *_, info = env.step(action)
+        worst = max(worst, float(np.abs(info["env_action"] - np.clip(action[-1], -1, 1)).max()))
+    env.close()
+    assert 0.0 < worst < 0.017, worst
+
+
+def test_the_authors_primitive_skills_act_unbounded_and_pss_clips_them(tmp_path):
+    """Imported as data/diayn (pretrain.source: authors), their means are their MLP's, unsquashed."""
+    from ist import authors
+    from ist.diayn import load_skills
+    from ist.io import save_torch
+    from ist.transfer import primitive_skills
+
+    save_torch(tmp_path / "policy.pt", authors.policy_record())
+    agent, n = load_skills(tmp_path)
+    assert n == 6 and agent.squash is False
+    obs = np.random.default_rng(2).normal(0, 1.5, (64, 17)).astype(np.float32)
+    onehot = np.eye(6, dtype=np.float32)[np.arange(64) % 6]
+    mean = agent.act(np.concatenate([obs, onehot], 1), deterministic=True)
+    want, _ = authors.primitive_skills()(authors.skill_input(obs, onehot))
+    np.testing.assert_array_equal(mean, want.numpy())
+    assert np.abs(mean).max() > 1.0  # not squashed
+    skills = primitive_skills(tmp_path, _unbounded_inputs())
+    out = skills(obs[:4])["actions"]  # the means, unbounded
+    assert np.abs(out).max() > 1.0
+    assert np.abs(select(np.eye(6)[int(np.abs(out[0]).max(-1).argmax())], out[0])).max() <= 1.0
