@@ -307,15 +307,50 @@ SCHEMA: dict[str, Any] = {
 #: with, apart from params.yaml so that no experiment on the default pipeline moves a study. It holds
 #: these groups of SCHEMA at the values its units ran at, and the study's own group.
 STUDY_GROUPS = ("seed", "device", "compile", "transfer", "envs")
+class Optional:
+    """A key a section may leave out: its rule, and the value a missing key takes (``_check_section``)."""
+
+    def __init__(self, rule: Callable[[str, Any], Any], default: Any) -> None:
+        self.rule, self.default = rule, default
+
+    def __call__(self, key: str, v: Any) -> Any:
+        return self.rule(key, v)
+
+
+def _or_null(rule: Callable[[str, Any], Any]) -> Callable[[str, Any], Any]:
+    """``rule``, or null (None) where the key is switched off."""
+    return lambda key, v: None if v is None else rule(key, v)
+
+
+def _budget(key: str, v: Any) -> dict | None:
+    """study.budget: null, or {episodes, methods, levels}: runs at another number of episodes (the paper's)."""
+    if v is None:
+        return None
+    if not isinstance(v, dict) or set(v) != {"episodes", "methods", "levels"}:
+        raise ParamError(f"{key} must be null or a mapping of episodes, methods and levels, got {v!r}")
+    return {"episodes": _int(1)(f"{key}.episodes", v["episodes"]), "methods": _methods(f"{key}.methods", v["methods"]),
+            "levels": _level_names(f"{key}.levels", v["levels"])}
+
+
+def _reuse(key: str, v: Any) -> dict[str, str]:
+    """study.reuse: {method: study name} whose runs a study's tables show as its own (its skills play no part)."""
+    if not isinstance(v, dict) or any(m not in ALL_METHODS or not isinstance(n, str) for m, n in v.items()):
+        raise ParamError(f"{key} must be a mapping of methods ({', '.join(ALL_METHODS)}) to study names, got {v!r}")
+    return dict(v)
+
+
 STUDY_SCHEMA: dict[str, Any] = {
     **{k: SCHEMA[k] for k in STUDY_GROUPS},
     "study": {  # the study's units (ist.study.plan, `ist study train`)
         "seeds": _seeds,
         "episodes": _int(1),
-        "arm_alpha": _float(0, lo_open=True),
-        "arm_levels": _level_names,  # the levels of the temperature arm, by name (level_name)
+        "methods": Optional(_methods, list(METHODS)),  # the grid's methods (the first study: the paper's four)
+        "arm_alpha": _or_null(_float(0, lo_open=True)),  # null: no temperature arm
+        "arm_levels": _or_null(_level_names),  # the levels of the temperature arm, by name (level_name)
         "threads": _int(1),
         "by_level": _method_subset,  # methods whose units train one population a level (ist.study.plan.Unit)
+        "budget": Optional(_budget, None),  # units at another number of episodes (episodes-<n>/ below the runs)
+        "reuse": Optional(_reuse, {}),  # methods whose runs come from another study, e.g. {sac: first}
     },
 }
 
@@ -328,9 +363,12 @@ def _check_section(prefix: str, schema: dict, values: Any) -> dict:
         if key not in schema:
             raise ParamError(f"{prefix}.{key} is not a known key; allowed under {prefix}: {', '.join(schema)}")
         out[key] = schema[key](f"{prefix}.{key}", v)
-    missing = [k for k in schema if k not in values]
+    missing = [k for k in schema if k not in values and not isinstance(schema[k], Optional)]
     if missing:
         raise ParamError(f"{prefix} is missing {', '.join(f'{prefix}.{k}' for k in missing)}")
+    for k, rule in schema.items():
+        if k not in values and isinstance(rule, Optional):
+            out[k] = copy.deepcopy(rule.default)
     return out
 
 

@@ -405,6 +405,8 @@ def run_population(method: str, runs: Sequence[tuple[str, dict, int]], tp: dict,
         # the extremes the skills met in training, read before the evaluation episodes add to them
         extremes = {"max_abs_zscore": env.max_abs_zscore, "max_abs_skill_action": env.max_abs_skill_action} \
             if wrapped else {}
+        if wrapped and env.skills.inputs is None:  # bias's skills read no input: no z-score was measured
+            del extremes["max_abs_zscore"]
         eval_rows = evaluate(env, member, tp["eval_episodes"], seed=10_000 + member_seed)
         row = {
             "agent": member, "episodes": log, "eval": eval_rows,

@@ -71,5 +71,5 @@ def test_python_m_ist_lists_the_units_of_the_first_study():
     p = _ist("study", "list")
     assert p.returncode == 0, p.stderr
     lines = p.stdout.splitlines()
-    assert len(lines) == 16 and lines[0].startswith("auto-ist-hch   3/3 levels (complete)")
+    assert len(lines) == 16 and lines[0].split()[:4] == ["auto-ist-hch", "3/3", "levels", "(complete)"]
     assert all("(complete)" in ln for ln in lines)  # the first study is complete: every unit is committed data

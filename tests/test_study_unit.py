@@ -348,3 +348,30 @@ def test_ist_study_inputs_writes_the_skills_primitive_skills_and_bound_once(tmp_
     with pytest.raises(SystemExit, match=r"data/diayn/policy\.pt is missing: run the upstream stage first "
                                          r"\(`dvc repro pretrain_diayn`\)"):
         inputs.command(FIRST)
+
+
+def test_the_authors_study_plans_its_five_methods_on_nine_levels_and_the_papers_budget():
+    from ist.study import plan
+    from ist.study.studies import STUDIES
+
+    st = STUDIES["authors"]
+    params = st.load_params()
+    assert params["transfer"]["skill_obs"] == "world" and params["study"]["reuse"] == {"sac": "first"}
+    us = plan.units(params)
+    grid = [u for u in us if not u.budget]
+    assert [u.name for u in grid[:5]] == ["auto-ist_published-hch", "auto-bias-hch", "auto-pst-hch", "auto-pss-hch",
+                                          "auto-ist-hch"]
+    assert len(grid) == 15 and {u.method for u in grid} == {"ist_published", "bias", "pst", "pss", "ist"}
+    assert all(u.episodes == 150 and u.seeds == (0, 1, 2) and u.alpha == "auto" for u in grid)
+    assert {u.method: u.shards for u in grid if u.family == "hcu"} == {"ist_published": 1, "bias": 1, "pst": 3,
+                                                                         "pss": 3, "ist": 3}
+    (budget,) = [u for u in us if u.budget]
+    assert budget.name == "1000ep-auto-ist_published-hcu" and budget.episodes == 1000 and budget.members == 3
+    assert budget.path == "episodes-1000/alpha-auto/ist_published/hcu" and [lv.name for lv in budget.levels] == ["hcu_h0.3"]
+    up = plan.unit_params(params, budget)
+    assert up["transfer"]["episodes"] == 1000 and up["transfer"]["methods"] == ["ist_published"]
+    assert up["transfer"]["max_steps"]["ist_published"] == 500
+    # the first study's plan is what it was: its params file names none of the new keys
+    first = STUDIES["first"].load_params()
+    assert first["study"]["methods"] == ["ist", "pst", "pss", "sac"] and first["study"]["budget"] is None
+    assert len(plan.units(first)) == 16

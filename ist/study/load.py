@@ -83,7 +83,8 @@ def load_runs(root: str | Path, alpha: Any = None) -> list[Run]:
     for summary_path in sorted(root.rglob("summary.json")):
         run_dir = summary_path.parent
         rel = run_dir.relative_to(root)
-        if any(p.startswith(".") for p in rel.parts) or not _SEED_DIR.match(run_dir.name):
+        # episodes-<n>/: a study's runs at another number of episodes (study.budget), read with that root
+        if any(p.startswith((".", "episodes-")) for p in rel.parts) or not _SEED_DIR.match(run_dir.name):
             continue
         s = read_json(summary_path)
         episodes_path = run_dir / "episodes.tsv"

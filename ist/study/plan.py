@@ -12,7 +12,7 @@ import math
 from dataclasses import dataclass
 from typing import Any, Mapping, Sequence
 
-from ist.params import FAMILIES, METHODS, ParamError, level_name
+from ist.params import ALL_METHODS, FAMILIES, METHODS, ParamError, level_name
 from ist.report import level_label
 
 #: member env steps per second of a unit training at 1 thread beside another unit (fp32, everything
@@ -32,6 +32,11 @@ def format_alpha(alpha: Any) -> str:
     if not (value > 0 and math.isfinite(value)):
         raise ValueError(f"a fixed alpha must be a finite number > 0, got {alpha!r}")
     return f"{value:g}"
+
+
+def budget_dir(episodes: int) -> str:
+    """The directory below a study's runs root of its units at another number of episodes (``study.budget``)."""
+    return f"episodes-{int(episodes)}"
 
 
 def alpha_dir(alpha: Any) -> str:
@@ -70,7 +75,10 @@ class Unit:
     the levels in git on a fresh checkout (a checkpoint only survives where the work tree is kept).
 
     ``name`` (e.g. ``auto-ist-hch``, ``0.5-pss-hch``) is unique in the study; ``path`` is the unit's
-    directory relative to the runs root (``alpha-auto/ist/hch``). ``max_steps`` is the method's
+    directory relative to the runs root (``alpha-auto/ist/hch``). A unit of ``study.budget`` (another
+    number of episodes: the paper's 1,000) is named ``<episodes>ep-auto-<method>-<family>`` and lies
+    below ``episodes-<episodes>/`` (``episodes-1000/alpha-auto/ist_published/hcu``), apart from the grid's
+    runs of the same levels and seeds. ``max_steps`` is the method's
     episode cap, ``eval_episodes`` the final policy's evaluation episodes a run, ``evals`` how many
     times they are played (2 for the skill methods: sampled and mean skills; 1 for sac).
     """
@@ -87,10 +95,12 @@ class Unit:
     evals: int = 1
     threads: int = 1
     shards: int = 1
+    budget: bool = False  # a unit of study.budget (its own episodes), below episodes-<n>/
 
     @property
     def path(self) -> str:
-        return f"{alpha_dir(self.alpha)}/{self.method}/{self.family}"
+        prefix = f"{budget_dir(self.episodes)}/" if self.budget else ""
+        return f"{prefix}{alpha_dir(self.alpha)}/{self.method}/{self.family}"
 
     @property
     def members(self) -> int:
@@ -114,16 +124,19 @@ def episode_cap(tp: Mapping[str, Any], method: str) -> int:
 
 
 def units(params: Mapping[str, Any], *, seeds: Sequence[int] | None = None, episodes: int | None = None,
-          methods: Sequence[str] = METHODS, families: Sequence[str] = FAMILIES, arm_alpha: float | None | str = "study",
-          arm_levels: Sequence[str] | None = None, threads: int | None = None) -> list[Unit]:
-    """The study's units: ``methods`` x ``families`` at ``alpha: auto``, then the arm at ``arm_alpha``.
+          methods: Sequence[str] | None = None, families: Sequence[str] = FAMILIES,
+          arm_alpha: float | None | str = "study", arm_levels: Sequence[str] | None = None,
+          threads: int | None = None) -> list[Unit]:
+    """The study's units: ``methods`` x ``families`` at ``alpha: auto``, then the arm at ``arm_alpha``,
+    then the units of ``study.budget``.
 
     ``params`` is the study's loaded params file (``envs`` gives the levels; ``transfer.max_steps`` the
     episode caps; ``transfer.eval_episodes`` the evaluation episodes; ``study`` the seeds, episodes,
-    arm, threads and the methods trained a level at a time, ``by_level``, where the keywords leave
-    them unset). ``arm_alpha=None`` leaves the arm out. The arm's units are one a method and family
+    methods, arm, threads and the methods trained a level at a time, ``by_level``, where the keywords
+    leave them unset). ``arm_alpha=None`` leaves the arm out. The arm's units are one a method and family
     that has a level in ``arm_levels`` (names as :func:`ist.params.level_name` writes them), on those
-    levels only. Each unit trains ``len(levels) * len(seeds)`` members.
+    levels only; so are the budget's (``study.budget``: its methods on its levels at its episodes, one
+    population a unit). Each unit trains ``len(levels) * len(seeds)`` members.
     """
     if "study" not in params:
         raise ParamError("these params have no study group (study.seeds, study.episodes, ...): a study's own "
@@ -131,8 +144,9 @@ def units(params: Mapping[str, Any], *, seeds: Sequence[int] | None = None, epis
     st = params["study"]
     seeds = list(st["seeds"] if seeds is None else seeds)
     episodes = int(st["episodes"] if episodes is None else episodes)
+    methods = list(st.get("methods", METHODS) if methods is None else methods)
     arm_alpha = st["arm_alpha"] if arm_alpha == "study" else arm_alpha
-    arm_levels = list(st["arm_levels"] if arm_levels is None else arm_levels)
+    arm_levels = list((st["arm_levels"] or []) if arm_levels is None else arm_levels)
     threads = int(st["threads"] if threads is None else threads)
     by_level = set(st["by_level"])
     if len(seeds) < 1 or len(set(seeds)) != len(seeds):
@@ -140,28 +154,36 @@ def units(params: Mapping[str, Any], *, seeds: Sequence[int] | None = None, epis
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
     tp = params["transfer"]
-    grid = [("auto", tuple(study_levels(params, [fam]))) for fam in families]
-    if arm_alpha is not None:
-        known = study_levels(params)
-        unknown = [n for n in arm_levels if n not in {lv.name for lv in known}]
+    known = study_levels(params)
+
+    def pick(key: str, names: Sequence[str]) -> list[tuple[Level, ...]]:
+        unknown = [n for n in names if n not in {lv.name for lv in known}]
         if unknown:
-            raise ParamError(f"study.arm_levels: unknown level {unknown[0]!r}; allowed: "
-                             f"{', '.join(lv.name for lv in known)}")
-        grid += [(format_alpha(arm_alpha), tuple(lv for lv in known if lv.family == fam and lv.name in arm_levels))
-                 for fam in FAMILIES]
+            raise ParamError(f"{key}: unknown level {unknown[0]!r}; allowed: {', '.join(lv.name for lv in known)}")
+        return [tuple(lv for lv in known if lv.family == fam and lv.name in names) for fam in FAMILIES]
+
+    # (alpha, levels, methods, episodes, budget) a unit's group
+    grid = [("auto", tuple(study_levels(params, [fam])), methods, episodes, False) for fam in families]
+    if arm_alpha is not None:
+        grid += [(format_alpha(arm_alpha), lv, methods, episodes, False) for lv in pick("study.arm_levels", arm_levels)]
+    budget = st.get("budget")
+    if budget:
+        grid += [("auto", lv, budget["methods"], budget["episodes"], True) for lv in pick("study.budget.levels",
+                                                                                       budget["levels"])]
     out = []
-    for alpha, levels in grid:
-        if not levels:  # a family with no arm level
+    for alpha, levels, group_methods, n_episodes, is_budget in grid:
+        if not levels:  # a family with no arm (or budget) level
             continue
         fam = levels[0].family
-        for m in methods:
-            if m not in METHODS:
-                raise ValueError(f"unknown method {m!r}; allowed: {', '.join(METHODS)}")
-            out.append(Unit(name=f"{alpha}-{m}-{fam}", method=m, family=fam, alpha=alpha, seeds=tuple(seeds),
-                            episodes=episodes, levels=levels,
+        for m in group_methods:
+            if m not in ALL_METHODS:
+                raise ValueError(f"unknown method {m!r}; allowed: {', '.join(ALL_METHODS)}")
+            name = f"{n_episodes}ep-{alpha}-{m}-{fam}" if is_budget else f"{alpha}-{m}-{fam}"
+            out.append(Unit(name=name, method=m, family=fam, alpha=alpha, seeds=tuple(seeds),
+                            episodes=n_episodes, levels=levels,
                             max_steps=episode_cap(tp, m), eval_episodes=int(tp.get("eval_episodes", 5)),
                             evals=1 if m == "sac" else 2, threads=threads,
-                            shards=len(levels) if m in by_level else 1))
+                            shards=len(levels) if m in by_level and not is_budget else 1, budget=is_budget))
     return out
 
 

@@ -21,7 +21,7 @@ def training_path(study) -> tuple[str, ...]:
     """What a unit of ``study`` (:class:`ist.study.studies.Study`) is a function of: the code, the study's
     params file and its inputs. ``ist study train`` refuses to start while any of these differs from the
     commit it would record (``git status``)."""
-    return ("ist", str(study.params), str(study.inputs))
+    return ("ist", str(study.params), str(study.inputs), "data/authors")  # ist_published reads data/authors
 
 
 def git(*args: str, cwd: str | Path = ".", strip: bool = True) -> str | None:

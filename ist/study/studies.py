@@ -58,6 +58,8 @@ class Study:
 #: Every study, by name. The first is Table 1 with seeds and intervals (docs/results.md, "The study").
 STUDIES: dict[str, Study] = {s.name: s for s in (
     Study.at("first", "study", "reports/study"),
+    # Table 1 on the authors' published skills (pretrain.source: authors), beside the first (docs/results.md)
+    Study.at("authors", "study/authors", "reports/study/authors"),
 )}
 FIRST = STUDIES["first"]
 

@@ -94,7 +94,7 @@ def unit_status(params: dict, root: Path = FIRST.runs, rate: float = plan.MEASUR
         done = sum(level_done(Path(root) / u.path, u, lv.name) for lv in u.levels)
         minutes = plan.estimate_minutes(u, rate)
         part = f", a population of a level at a time (<= {minutes / u.shards:.0f} min each)" if u.shards > 1 else ""
-        out.append(f"{u.name:14s} {done}/{len(u.levels)} levels{' (complete)' if complete(root, u) else '':12s} "
+        out.append(f"{u.name:30s} {done}/{len(u.levels)} levels{' (complete)' if complete(root, u) else '':12s} "
                    f"<= {minutes:6.0f} min at {rate:g} member-steps/s{part}")
     return out
 
