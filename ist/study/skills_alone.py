@@ -18,6 +18,13 @@ import numpy as np
 
 #: the skill sets measured: (name in the table, the method whose skills they are)
 SKILL_SETS = (("primitive", "pst"), ("independent", "ist"))
+#: and in a study of the authors' skills, their published independent skills too
+PUBLISHED = ("published", "ist_published")
+
+
+def skill_sets(params: Mapping[str, Any]) -> tuple[tuple[str, str], ...]:
+    """The skill sets of a study: :data:`SKILL_SETS`, and :data:`PUBLISHED` where it trains ``ist_published``."""
+    return SKILL_SETS + ((PUBLISHED,) if "ist_published" in params.get("study", {}).get("methods", ()) else ())
 COLUMNS = ("skills", "skill", "family", "level", "episodes", "success_rate", "mean_final_x", "max_x",
            "mean_skill_success", "mean_skill_final_x")
 
@@ -53,7 +60,7 @@ def skills_alone(params: Mapping[str, Any], *, inputs_dir: str | Path = "study/i
     cap = tp["max_steps"]["ist"] if isinstance(tp["max_steps"], Mapping) else tp["max_steps"]
     levels = target_levels({**params, "transfer": {**tp, "env": "all"}})
     rows = []
-    for name, method in SKILL_SETS:
+    for name, method in skill_sets(params):
         skills = transfer.load_skills(method, inputs=inputs, skills_dir=inputs_dir, diayn_dir=diayn_dir)
         for family, geometry in levels:
             env = transfer.SkillActionWrapper(envs.make(family, max_steps=cap, **geometry), skills, "select",
@@ -75,7 +82,7 @@ def skills_alone_markdown(rows: list[dict[str, Any]], level_labels: Mapping[str,
     """Two tables (primitive, independent): one row a skill, one column a level, ``final x m (success %)``."""
     out = []
     levels = list(dict.fromkeys(r["level"] for r in rows))
-    for name, _ in SKILL_SETS:
+    for name in dict.fromkeys(r["skills"] for r in rows):
         sub = [r for r in rows if r["skills"] == name]
         if not sub:
             continue
