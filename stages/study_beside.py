@@ -35,7 +35,7 @@ def main(st: Study, n_boot: int = study.N_BOOT) -> None:
     write_text(st.reports / "table.csv", table.to_csv(index=False, float_format="%.6g"))
     write_text(st.reports / "differences.csv", diffs.to_csv(index=False, float_format="%.6g"))
     write_text(st.reports / "table.md", md)
-    write_json(st.reports / "metrics.json", beside.flat_metrics(table))
+    write_json(st.reports / "metrics.json", study.flat_metrics(table, by="episodes"))
     with pipeline.output_dir(st.reports / "figures") as fig:
         for fam in FAMILIES:
             fam_levels = [lv for lv in levels if lv.family == fam]

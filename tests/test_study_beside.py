@@ -12,7 +12,7 @@ import pytest
 from test_study import write_run
 
 from ist.params import load_study
-from ist.study import beside, load_runs, study_levels, study_table
+from ist.study import beside, flat_metrics, load_runs, study_levels, study_table
 from ist.study.studies import STUDIES, Study
 
 HCU = {"h": 0.3}
@@ -45,7 +45,7 @@ def test_the_table_holds_the_grid_the_reused_method_and_the_budget_rows(two_stud
     assert rates == {("ist_published", 4): 0.75, ("bias", 4): 0.25, ("sac", 4): 0.0, ("ist_published", 10): 0.9}
     assert list(tab.columns) == ["method", "family", "level", "alpha", "seeds", "episodes", "success_rate", "ci_low",
                                  "ci_high", "mean_return"]
-    metrics = beside.flat_metrics(tab)
+    metrics = flat_metrics(tab, by="episodes")
     assert metrics["10.ist_published.hcu_h0.3.success_rate"] == pytest.approx(0.9)
     assert metrics["4.bias.hcu_h0.3.seeds"] == 3
 

@@ -62,16 +62,6 @@ def differences_table(runs: Sequence[Run], *, n_boot: int = N_BOOT) -> pd.DataFr
     return pd.concat(parts, ignore_index=True) if parts else pd.DataFrame(columns=["method", *DIFFERENCE_COLUMNS])
 
 
-def flat_metrics(tab: pd.DataFrame) -> dict[str, float]:
-    """Flat DVC metrics: ``<episodes>.<method>.<level>.<key>`` (``150.ist_published.hcu_h0.3.success_rate``)."""
-    out: dict[str, float] = {}
-    for row in tab.itertuples(index=False):
-        for key in ("success_rate", "ci_low", "ci_high", "mean_return", "seeds", "episodes"):
-            v = getattr(row, key)
-            out[f"{row.episodes}.{row.method}.{row.level}.{key}"] = int(v) if key in ("seeds", "episodes") else float(v)
-    return dict(sorted(out.items()))
-
-
 def _cells(df: pd.DataFrame, episodes: int | None = None) -> dict[tuple[str, str], str]:
     sub = df if episodes is None or not len(df) else df[df["episodes"] >= episodes]
     return {(r.method, r.level): cell_text(r.success_rate, r.ci_low, r.ci_high) for r in sub.itertuples(index=False)}
@@ -117,3 +107,36 @@ def markdown(grid: pd.DataFrame, budget: pd.DataFrame, diffs: pd.DataFrame, firs
                     out.append(row(label, lambda lv, ref=ref, m=m: diff_cells.get((ref, m, lv), MISSING_CELL)))
         out.append("")
     return "\n".join(out)
+
+
+#: The front page's rows: (label, where the cell comes from: "paper", "theirs" (this study) or "ours" (the first), method)
+FRONT_ROWS = (("*IST, paper*", "paper", "ist"), ("*PST, paper*", "paper", "pst"), ("*PSS, paper*", "paper", "pss"),
+              ("*SAC, paper*", "paper", "sac"),
+              ("IST, their published skills", "theirs", "ist_published"), ("bias alone (no skills)", "theirs", "bias"),
+              ("IST, our distillation of theirs", "theirs", "ist"), ("PST, their skills", "theirs", "pst"),
+              ("PSS, their skills", "theirs", "pss"),
+              ("IST, our skills", "ours", "ist"), ("PST, our skills", "ours", "pst"), ("PSS, our skills", "ours", "pss"),
+              ("SAC, no skills", "ours", "sac"))
+
+
+def front_table(grid: pd.DataFrame, budget: pd.DataFrame, first: pd.DataFrame, levels: Sequence[Level]) -> str:
+    """The README's side-by-side table: one column a level, the paper's Table 1, this study's cells and the first's.
+
+    Rates in % of the training episodes (the paper's at 1,000 episodes, the studies' at 150: in order,
+    not in level), ``·`` where no runs are committed yet; then the budget's rows (1,000 episodes, in level).
+    """
+    rate = lambda df: {(r.method, r.level): f"{100 * r.success_rate:.1f}" for r in df.itertuples(index=False)}  # noqa: E731
+    src = {"theirs": rate(grid), "ours": rate(first[first["alpha"] == "auto"] if len(first) else first)}
+    head = ["| | " + " | ".join(f"{FAMILY_LABELS.get(lv.family, lv.family)} {lv.label}" for lv in levels) + " |",
+            "|---|" + "---|" * len(levels)]
+    rows = []
+    for label, where, m in FRONT_ROWS:
+        cells = [f"*{paper_cell(m, lv.name)}*" if where == "paper" else src[where].get((m, lv.name), "·")
+                 for lv in levels]
+        rows.append(f"| {label} | " + " | ".join(cells) + " |")
+    for b in budget.itertuples(index=False):
+        label = next((lb for lb, where, m in FRONT_ROWS if where == "theirs" and m == b.method), b.method)
+        rows.append(f"| {label}, {b.episodes} episodes | "
+                    + " | ".join(cell_text(b.success_rate, b.ci_low, b.ci_high) if lv.name == b.level else ""
+                                 for lv in levels) + " |")
+    return "\n".join(head + rows) + "\n"

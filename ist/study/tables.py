@@ -208,16 +208,18 @@ def differences_markdown(diffs: pd.DataFrame, levels: Sequence[Level], *, alpha:
     return "\n".join(_header(levels) + rows) + "\n"
 
 
-def flat_metrics(table: pd.DataFrame) -> dict[str, float]:
-    """Flat DVC metrics of the table: ``<alpha>.<method>.<level>.<key>`` (e.g. ``auto.ist.hch_d2.2_h0.3.success_rate``).
+def flat_metrics(table: pd.DataFrame, by: str = "alpha") -> dict[str, float]:
+    """Flat DVC metrics of the table: ``<by>.<method>.<level>.<key>`` (e.g. ``auto.ist.hch_d2.2_h0.3.success_rate``).
 
+    ``by``: the column that leads each key (``alpha``; a study with a budget: ``episodes``).
     Keys: success_rate, ci_low, ci_high, mean_return, seeds, episodes.
     """
     out: dict[str, float] = {}
     for row in table.itertuples(index=False):
         for key in ("success_rate", "ci_low", "ci_high", "mean_return", "seeds", "episodes"):
             v = getattr(row, key)
-            out[f"{row.alpha}.{row.method}.{row.level}.{key}"] = int(v) if key in ("seeds", "episodes") else float(v)
+            out[f"{getattr(row, by)}.{row.method}.{row.level}.{key}"] = int(v) if key in ("seeds", "episodes") \
+                else float(v)
     return dict(sorted(out.items()))
 
 
