@@ -525,7 +525,7 @@ def test_skills_alone_holds_each_skill_for_the_whole_episode(tmp_path, params):
     assert md[0].startswith("**Primitive skills**") and len([m for m in md if m.startswith("| ")]) == 2 * 1 + 6 + 3
 
 
-@pytest.mark.parametrize("page", ["README.md", "docs/results.md"])
+@pytest.mark.parametrize("page", ["docs/results.md"])  # the README quotes the side-by-side block (test_study_beside)
 def test_the_pages_study_block_quotes_the_committed_tables(page, params):
     """Every cell of the study block (ours, not the paper's italics) is the committed table.csv / differences.csv."""
     text = (ROOT / page).read_text()

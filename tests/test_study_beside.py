@@ -76,3 +76,14 @@ def test_the_markdown_puts_their_skills_beside_ours_and_the_papers(two_studies):
     assert "90.0 [" in line("IST, their published independent skills, 10 episodes (the paper's budget)")
     assert line("ist_published − bias").split(" | ")[2].endswith("leads")
     assert "not run yet" in line("PSS, their primitive skills")
+
+
+def test_the_readme_quotes_the_side_by_side_block_of_the_committed_tables():
+    """The README's block is front_table of reports/study/authors/table.csv and reports/study/table.csv, cell for cell."""
+    from pathlib import Path
+
+    text = Path("README.md").read_text()
+    block = text[text.index("<!-- authors-front -->\n") + len("<!-- authors-front -->\n"):text.index("<!-- /authors-front -->")]
+    assert block == beside.front_from_reports(STUDIES["authors"], STUDIES["first"])
+    assert block.count("\n") >= 2 + len(beside.FRONT_ROWS)  # the header and every row
+    assert "| IST, our skills | 46.4 |" in block  # the first study's committed IST cell on HCH d=2.2 h=0.3

@@ -21,7 +21,7 @@ import pandas as pd
 from ist.params import FAMILIES
 from ist.report import FAMILY_LABELS
 from ist.study.load import Run, load_runs
-from ist.study.plan import Level, budget_dir
+from ist.study.plan import Level, budget_dir, study_levels
 from ist.study.studies import Study, get
 from ist.study.tables import (BOOTSTRAP_SENTENCE, DIFFERENCE_COLUMNS, MISSING_CELL, N_BOOT, cell_text,
                               difference_text, differences, paper_cell, study_table, verdict)
@@ -140,3 +140,13 @@ def front_table(grid: pd.DataFrame, budget: pd.DataFrame, first: pd.DataFrame, l
                     + " | ".join(cell_text(b.success_rate, b.ci_low, b.ci_high) if lv.name == b.level else ""
                                  for lv in levels) + " |")
     return "\n".join(head + rows) + "\n"
+
+
+def front_from_reports(st: Study, first: Study) -> str:
+    """:func:`front_table` from the committed ``table.csv`` of ``st`` and of ``first`` (what the README quotes)."""
+    params = st.load_params()
+    tab = pd.read_csv(st.reports / "table.csv", dtype={"alpha": str})
+    budget_episodes = (params["study"]["budget"] or {}).get("episodes", float("inf"))
+    grid, budget = tab[tab["episodes"] < budget_episodes], tab[tab["episodes"] >= budget_episodes]
+    ours = pd.read_csv(first.reports / "table.csv", dtype={"alpha": str})
+    return front_table(grid, budget, ours, study_levels(params))
