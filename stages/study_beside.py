@@ -1,4 +1,4 @@
-"""Stage authors-tables of study/dvc.yaml: a study beside the first and the paper (the authors' skills' Table 1).
+"""Stage tables of study/authors/dvc.yaml: a study beside the first and the paper (the authors' skills' Table 1).
 
 Reads the study's runs (study/authors/runs, the reused methods' runs of the first study, the budget's
 runs below episodes-<n>/) at its params file and writes into its reports (reports/study/authors/)

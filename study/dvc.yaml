@@ -3,8 +3,8 @@
 # `ist study train UNIT` with the record of what made them (each run's summary.json), and a dep of the stages below.
 # Every stage here reads the study's own params file (study/params.yaml) and inputs (study/inputs), never
 # params.yaml or data/: no experiment on the default pipeline moves it. `dvc repro study/dvc.yaml` redraws the
-# reports; the default `dvc repro` (dvc.yaml) never runs these stages. The authors' study (study/authors: Table 1
-# on the authors' published skills) has its stages here too (authors-*), each with `--study authors`.
+# reports; the default `dvc repro` (dvc.yaml) never runs these stages. The authors' study (Table 1 on the authors'
+# published skills) has its own: study/authors/dvc.yaml.
 stages:
   tables:
     wdir: ..
@@ -65,59 +65,4 @@ stages:
     - reports/study/skills_alone.csv:
         cache: false
     - reports/study/skills_alone.md:
-        cache: false
-  authors-tables:
-    wdir: ..
-    cmd: python stages/study_beside.py --study authors
-    deps:
-    - stages/study_beside.py
-    - ist/study
-    - ist/report.py
-    - study/authors/runs
-    - study/runs                  # the first study's cells beside, and SAC's runs (study.reuse)
-    params:
-    - study/authors/params.yaml:
-      - study
-      - envs
-      - transfer
-    outs:
-    - reports/study/authors/table.csv:
-        cache: false
-    - reports/study/authors/differences.csv:
-        cache: false
-    - reports/study/authors/table.md:
-        cache: false
-    - reports/study/authors/figures:
-        cache: false
-        persist: true
-    metrics:
-    - reports/study/authors/metrics.json:
-        cache: false
-  authors-skills_alone:
-    wdir: ..
-    cmd: python stages/study_skills.py --study authors
-    deps:
-    - stages/study_skills.py
-    - ist/study/skills_alone.py
-    - ist/study/inputs.py
-    - ist/study/studies.py
-    - ist/transfer.py
-    - ist/authors.py
-    - ist/envs.py
-    - ist/source.py
-    - ist/distill.py
-    - ist/diayn.py
-    - study/authors/inputs
-    - data/authors
-    params:
-    - study/authors/params.yaml:
-      - study.methods
-      - envs
-      - transfer.max_steps
-      - transfer.input_clip
-      - transfer.skill_obs
-    outs:
-    - reports/study/authors/skills_alone.csv:
-        cache: false
-    - reports/study/authors/skills_alone.md:
         cache: false
