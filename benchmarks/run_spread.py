@@ -7,8 +7,8 @@ it (its committed ``episodes.tsv``). The three share the method, level, seed, ge
 alone and in the population they differ only in float rounding (a population's batched update sums
 in another order), with and without the bound only in inputs beyond ``input_clip`` standard
 deviations of the key states. Reported for each: the success rate over the training episodes, the
-first successful episode, the last 20 episodes' rate, the env steps, and the largest input z-score the
-skills met (above ``input_clip``: the bound clipped some input).
+first successful episode, the last 20 episodes' rate, the env steps, the largest input z-score the
+skills met (above ``input_clip``: the bound clipped some input) and the largest skill action.
 
 Default: ``ist_published`` seed 0 on HCH d=2.2 h=0.3 of the authors' study (docs/results.md, "The
 authors' skills"). Needs no pipeline output: the study's params and inputs are committed.
@@ -39,12 +39,12 @@ def clip_name(clip: float) -> float | str:
     return clip if math.isfinite(clip) else ".inf"
 
 
-def summary(successes: list, steps: int, max_abs_zscore: float | None) -> dict:
+def summary(successes: list, steps: int, max_abs_zscore: float | None, max_abs_skill_action: float | None) -> dict:
     """The numbers one run is compared by."""
     first = next((i + 1 for i, s in enumerate(successes) if s), None)
     return {"success_rate": sum(successes) / len(successes), "first_success_episode": first,
             "last20_success_rate": sum(successes[-20:]) / min(20, len(successes)), "steps": int(steps),
-            "max_abs_zscore": max_abs_zscore}
+            "max_abs_zscore": max_abs_zscore, "max_abs_skill_action": max_abs_skill_action}
 
 
 def main() -> None:
@@ -75,14 +75,16 @@ def main() -> None:
     if committed and tp["episodes"] == up["transfer"]["episodes"]:
         (r,) = committed
         rows.append({"trained": "in the unit's population (committed)", "input_clip": tp["input_clip"],
-                     **summary(r.success.tolist(), int(r.lengths.sum()), r.summary.get("max_abs_zscore"))})
+                     **summary(r.success.tolist(), int(r.lengths.sum()), r.summary.get("max_abs_zscore"),
+                             r.summary.get("max_abs_skill_action"))})
     for clip in (tp["input_clip"], math.inf):
         t = time.perf_counter()
         run = transfer.run(unit.method, family, geometry, args.seed, {**tp, "input_clip": clip},
                            inputs=inputs.bound(st.inputs, clip), skills_dir=st.inputs,
                            diayn_dir=st.inputs / "diayn", device=up["device"], compile=up["compile"])
         rows.append({"trained": "alone", "input_clip": clip_name(clip),
-                     **summary([e["success"] for e in run["episodes"]], run["steps"], run.get("max_abs_zscore")),
+                     **summary([e["success"] for e in run["episodes"]], run["steps"], run.get("max_abs_zscore"),
+                             run.get("max_abs_skill_action")),
                      "seconds": round(time.perf_counter() - t)})
         print(json.dumps(rows[-1]), flush=True)
     out = {"study": st.name, "unit": unit.name, "method": unit.method, "level": args.level, "seed": args.seed,
