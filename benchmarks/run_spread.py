@@ -28,6 +28,7 @@ import time
 import torch
 
 from ist import transfer
+from ist.runs import STUDY_DIAYN
 from ist.io import write_json
 from ist.params import level_name
 from ist.study import STUDIES, inputs, plan
@@ -81,7 +82,7 @@ def main() -> None:
         t = time.perf_counter()
         run = transfer.run(unit.method, family, geometry, args.seed, {**tp, "input_clip": clip},
                            inputs=inputs.bound(st.inputs, clip), skills_dir=st.inputs,
-                           diayn_dir=st.inputs / "diayn", device=up["device"], compile=up["compile"])
+                           diayn_dir=st.inputs / STUDY_DIAYN, device=up["device"], compile=up["compile"])
         rows.append({"trained": "alone", "input_clip": clip_name(clip),
                      **summary([e["success"] for e in run["episodes"]], run["steps"], run.get("max_abs_zscore"),
                              run.get("max_abs_skill_action")),
