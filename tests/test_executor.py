@@ -41,6 +41,7 @@ def ray_cluster():
     with executor.ray_session(cfg) as ray:
         assert ray.cluster_resources()["CPU"] == os.cpu_count()
         assert {s: signal.getsignal(s) for s in before} == before  # ray.init's own handlers were undone
+        assert ray.get(ray.remote(lambda: os.nice(0)).remote()) == os.nice(0)  # conftest: not starved beside units
         yield ray
     assert not ray.is_initialized()  # a local Ray the executor started is shut down after
 
