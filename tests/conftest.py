@@ -1,11 +1,11 @@
-# MuJoCo picks its GL backend when it is first imported: choose it (EGL on a GPU, OSMesa on the
-# CPU) before any test module imports mujoco directly.
 import os
 
-# Ray starts its workers 15 nice levels below their driver (RAY_worker_niceness): beside training units on a
-# shared CPU they starve and the suite takes about three times as long. Keep them at the suite's own priority.
+# Ray raises its workers' niceness by 15 over their driver's (RAY_worker_niceness): beside training units on
+# a shared CPU they starve and the suite takes about three times as long. Keep them at the suite's priority.
 os.environ.setdefault("RAY_worker_niceness", "0")
 
+# MuJoCo picks its GL backend when it is first imported: choose it (EGL on a GPU, OSMesa on the
+# CPU) before any test module imports mujoco directly.
 import ist.render  # noqa: E402, F401
 
 import pytest
