@@ -322,14 +322,25 @@ def _or_null(rule: Callable[[str, Any], Any]) -> Callable[[str, Any], Any]:
     return lambda key, v: None if v is None else rule(key, v)
 
 
-def _budget(key: str, v: Any) -> dict | None:
-    """study.budget: null, or {episodes, methods, levels}: runs at another number of episodes (the paper's)."""
+def _budget(key: str, v: Any) -> list[dict] | None:
+    """study.budget: null, or one group {episodes, methods, levels} or a list of them: runs at another number of
+    episodes (the paper's), each group's methods on each of its levels. Returned as a list of groups."""
     if v is None:
         return None
-    if not isinstance(v, dict) or set(v) != {"episodes", "methods", "levels"}:
-        raise ParamError(f"{key} must be null or a mapping of episodes, methods and levels, got {v!r}")
-    return {"episodes": _int(1)(f"{key}.episodes", v["episodes"]), "methods": _methods(f"{key}.methods", v["methods"]),
-            "levels": _level_names(f"{key}.levels", v["levels"])}
+    groups = v if isinstance(v, list) else [v]
+    out = []
+    for i, g in enumerate(groups):
+        at = f"{key}[{i}]" if isinstance(v, list) else key
+        if not isinstance(g, dict) or set(g) != {"episodes", "methods", "levels"}:
+            raise ParamError(f"{at} must be null or a mapping of episodes, methods and levels (or a list of them), "
+                             f"got {g!r}")
+        out.append({"episodes": _int(1)(f"{at}.episodes", g["episodes"]),
+                    "methods": _methods(f"{at}.methods", g["methods"]),
+                    "levels": _level_names(f"{at}.levels", g["levels"])})
+    if len({g["episodes"] for g in out}) > 1:
+        raise ParamError(f"{key}: every group has one number of episodes (one episodes-<n>/ below the runs), got "
+                         f"{sorted({g['episodes'] for g in out})}")
+    return out or None
 
 
 def _reuse(key: str, v: Any) -> dict[str, str]:

@@ -103,6 +103,12 @@ def test_bad_values_name_the_key_and_what_is_allowed(path, value, message):
     ("study.arm_levels", ["hch_d2.2_h0.3", 3], r"study\.arm_levels must be a non-empty list of distinct level names"),
     ("study.by_level", ["pss", "ppo"], r"study\.by_level: unknown method 'ppo'; allowed: ist, pst, pss, sac"),
     ("study.threads", 0, r"study\.threads must be an integer >= 1, got 0$"),
+    ("study.budget", [{"episodes": 1000, "methods": ["ist"], "levels": ["hch_d2.2_h0.3"]},
+                      {"episodes": 500, "methods": ["sac"], "levels": ["hch_d2.2_h0.3"]}],
+     r"^study\.budget: every group has one number of episodes .*got \[500, 1000\]$"),
+    ("study.budget", [{"episodes": 1000, "methods": ["ppo"], "levels": ["hch_d2.2_h0.3"]}],
+     r"^study\.budget\[0\]\.methods: unknown method 'ppo'"),
+    ("study.budget", {"episodes": 1000}, r"^study\.budget must be null or a mapping of episodes, methods and levels"),
     ("transfer.max_steps", 0, r"transfer\.max_steps must be an integer >= 1 \(every method\) or a mapping of "),
     ("transfer.batch_size", 200_000, r"transfer\.batch_size must be an integer in \[1, 65536\], got 200000"),
     ("transfer.buffer_size", 10, r"^transfer\.batch_size must be <= transfer\.buffer_size=10"),  # the rules across keys

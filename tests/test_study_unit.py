@@ -365,12 +365,20 @@ def test_the_authors_study_plans_its_five_methods_on_nine_levels_and_the_papers_
     assert all(u.episodes == 150 and u.seeds == (0, 1, 2) and u.alpha == "auto" for u in grid)
     assert {u.method: u.shards for u in grid if u.family == "hcu"} == {"ist_published": 1, "bias": 1, "pst": 3,
                                                                          "pss": 3, "ist": 3}
-    (budget,) = [u for u in us if u.budget]
-    assert budget.name == "1000ep-auto-ist_published-hcu" and budget.episodes == 1000 and budget.members == 3
+    budgets = [u for u in us if u.budget]
+    assert [u.name for u in budgets] == ["1000ep-auto-ist_published-hcu", "1000ep-auto-bias-hch",
+                                         "1000ep-auto-ist_published-hch", "1000ep-auto-pst-hch",
+                                         "1000ep-auto-pss-hch", "1000ep-auto-sac-hch"]
+    assert all(u.episodes == 1000 and u.members == 3 and u.shards == 1 for u in budgets)
+    assert all([lv.name for lv in u.levels] == ["hch_d2.2_h0.3"] for u in budgets[1:])
+    assert budgets[-1].path == "episodes-1000/alpha-auto/sac/hch" and budgets[-1].max_steps == 500
+    assert budgets[4].max_steps == 1000  # PSS keeps its 1,000-step cap at the paper's budget
+    budget = budgets[0]
     assert budget.path == "episodes-1000/alpha-auto/ist_published/hcu" and [lv.name for lv in budget.levels] == ["hcu_h0.3"]
     up = plan.unit_params(params, budget)
     assert up["transfer"]["episodes"] == 1000 and up["transfer"]["methods"] == ["ist_published"]
     assert up["transfer"]["max_steps"]["ist_published"] == 500
+    assert plan.unit_params(params, budgets[-1])["transfer"]["methods"] == ["sac"]
     # the first study's plan is what it was: its params file names none of the new keys
     first = STUDIES["first"].load_params()
     assert first["study"]["methods"] == ["ist", "pst", "pss", "sac"] and first["study"]["budget"] is None

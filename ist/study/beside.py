@@ -39,7 +39,7 @@ def study_runs(st: Study, params: Mapping[str, Any]) -> tuple[list[Run], list[Ru
     for method, other in params["study"]["reuse"].items():
         runs += [r for r in load_runs(get(other).runs) if r.method == method and r.alpha == "auto"]
     budget = params["study"]["budget"]
-    return runs, (load_runs(st.runs / budget_dir(budget["episodes"])) if budget else [])
+    return runs, (load_runs(st.runs / budget_dir(budget[0]["episodes"])) if budget else [])
 
 
 def tables(runs: Sequence[Run], budget_runs: Sequence[Run], *, n_boot: int = N_BOOT) -> tuple[pd.DataFrame, ...]:
@@ -146,7 +146,7 @@ def front_from_reports(st: Study, first: Study) -> str:
     """:func:`front_table` from the committed ``table.csv`` of ``st`` and of ``first`` (what the README quotes)."""
     params = st.load_params()
     tab = pd.read_csv(st.reports / "table.csv", dtype={"alpha": str})
-    budget_episodes = (params["study"]["budget"] or {}).get("episodes", float("inf"))
+    budget_episodes = (params["study"]["budget"] or [{"episodes": float("inf")}])[0]["episodes"]
     grid, budget = tab[tab["episodes"] < budget_episodes], tab[tab["episodes"] >= budget_episodes]
     ours = pd.read_csv(first.reports / "table.csv", dtype={"alpha": str})
     return front_table(grid, budget, ours, study_levels(params))

@@ -166,10 +166,9 @@ def units(params: Mapping[str, Any], *, seeds: Sequence[int] | None = None, epis
     grid = [("auto", tuple(study_levels(params, [fam])), methods, episodes, False) for fam in families]
     if arm_alpha is not None:
         grid += [(format_alpha(arm_alpha), lv, methods, episodes, False) for lv in pick("study.arm_levels", arm_levels)]
-    budget = st.get("budget")
-    if budget:
-        grid += [("auto", lv, budget["methods"], budget["episodes"], True) for lv in pick("study.budget.levels",
-                                                                                       budget["levels"])]
+    for group in st.get("budget") or []:
+        grid += [("auto", lv, group["methods"], group["episodes"], True) for lv in pick("study.budget.levels",
+                                                                                      group["levels"])]
     out = []
     for alpha, levels, group_methods, n_episodes, is_budget in grid:
         if not levels:  # a family with no arm (or budget) level

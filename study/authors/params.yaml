@@ -46,6 +46,8 @@ study:             # Table 1 on the authors' skills (docs/results.md, "The autho
   threads: 1             # torch threads a unit trains with: two units side by side fill a 2-core CPU
   by_level: [pst, pss, ist]  # one population a level, each written when done (their episodes mostly run to the cap);
                          # ist_published and bias succeed often and early: one population of 9 a family
-  budget: {episodes: 1000, methods: [ist_published], levels: [hcu_h0.3]}  # the paper's budget where it matters most:
-                         # the one comparison with the paper in level, not in order (episodes-1000/ below the runs)
+  budget:                # the paper's budget, 1,000 episodes a run, compared with the paper in level, not in order
+                         # (episodes-1000/ below the runs): each group's methods on each of its levels
+  - {episodes: 1000, methods: [ist_published], levels: [hcu_h0.3]}
+  - {episodes: 1000, methods: [bias, ist_published, pst, pss, sac], levels: [hch_d2.2_h0.3]}  # the hurdle column
   reuse: {sac: first}    # SAC's runs are the first study's (no skills: the same runs); bias's serve both tables
