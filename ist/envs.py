@@ -33,6 +33,19 @@ Geometry (x is along the track, the torso starts at x = 0, z = 0.7 m):
   (0.7 m, before reset noise), so success is ``rootz = qpos[1] >= 1.0``; measuring from the
   noisy reset pose would move the bar by up to +-0.1 m from episode to episode.
   u in (0, 45) degrees.
+  ``layout`` (``HCA_LAYOUTS``): ``ramp`` (the default, the geometry above) or ``slab``, the authors'
+  model: a 14 m box, 2 m thick, centred at x = 8, z = 0 and rotated about y by pi - radians(u)
+  (their ``axisangle 0 1 0 2.8`` at 19.5 degrees), with a box 6 m long and 1 m high under its far
+  end at x = 15 (x in [12, 18]). Its upper face leaves the floor at x = 0.93 (8 degrees), 3.80
+  (13.76), 5.00 (19.5) and the ground is 1.13 m high at x = 8.87, 8.42, 8.20 (the ramp: 13.06,
+  9.62, 8.20; ``hca_foot_x``, ``hca_success_x``); the success rule is the ramp's. The rotation is
+  pi - radians(u), so u is the slope in both layouts; the authors' exact models are u =
+  degrees(pi - theta) for theta = 3.0, 2.9, 2.8 (8.113, 13.842, 19.572 degrees; Table 1's labels
+  are near (pi - theta) x 57: 8.07, 13.77, 19.47), 2.5 cm at most from the labels' points.
+  u in [8, 45) degrees: the slab's near end is fixed, so below 8 degrees its upper edge stands
+  above the floor as a step (cos u - 7 sin u m: 1.6 cm at 8 degrees, 39 cm at 5). The ramp's
+  normalised geometry omits ``layout`` (``{"u": 8.0}``, as before the key existed); the slab's
+  keeps it.
 - ``hcu`` (h): three steps, 2 m deep, on x in [1,3], [3,5], [5,7], tops at h, 2h, 3h.
   Success: torso x > 6 (on the top step), not flipped. h in (0, 0.6] m.
 
@@ -59,8 +72,10 @@ Observation of the target envs (float64, 21 floats): the 17 of HalfCheetah-v5
 - ``dx_obstacle``: signed distance from the torso x to the near (-x) edge of the next
   obstacle, the first whose far edge is still ahead of the torso (the last one once all are
   passed); negative once the torso is over or past that edge. HCA's obstacle is the ramp and
-  platform together (near edge: the ramp foot at x = 5);
-- ``obstacle_height``: that obstacle's top height (m): h for HCH, 2 for HCA, (i+1) h for HCU;
+  platform together (near edge: the ramp foot at x = 5), or the slab and the box under it
+  (near edge: where the slab's face leaves the floor; far edge: the box's end at x = 18);
+- ``obstacle_height``: that obstacle's top height (m): h for HCH, 2 for HCA (the slab: its
+  highest edge, 7 sin u + cos u), (i+1) h for HCU;
 - ``height_above_ground``: torso z minus the terrain height directly below the torso (m).
 """
 
@@ -84,7 +99,8 @@ from gymnasium.spaces import Box  # noqa: E402
 __all__ = [
     "SOURCE_OBS_DIM", "TASK_FEATURES", "TASK_OBS_DIM", "TARGET_OBS_DIM", "ENV_NAMES", "ENV_IDS",
     "DEFAULT_GEOMETRY", "DEFAULT_MAX_STEPS", "SKILL_OBS", "validate_geometry", "make", "model_xml", "hurdle_x",
-    "ramp_top_x", "ramp_success_x", "skill_observation",
+    "ramp_top_x", "ramp_success_x", "HCA_LAYOUTS", "hca_foot_x", "hca_success_x", "slab_ground_height",
+    "skill_observation",
     "HalfCheetahHurdleEnv", "HalfCheetahAscendingEnv", "HalfCheetahUpstairsEnv",
 ]
 
@@ -112,6 +128,9 @@ _BOUNDS: dict[str, dict[str, tuple[float, float, bool, bool, str]]] = {
     "hca": {"u": (0.0, 45.0, True, True, "degrees")},
     "hcu": {"h": (0.0, 0.6, True, False, "m")},
 }
+# geometry keywords that take one of a few names: the first is the default, which the normalised geometry omits
+HCA_LAYOUTS = ("ramp", "slab")
+_CHOICES: dict[str, dict[str, tuple[str, ...]]] = {"hca": {"layout": HCA_LAYOUTS}}
 _MAKE_KEYWORDS = ("max_steps", "render_mode", "width", "height")
 DEFAULT_MAX_STEPS = 500  # the target envs' registered episode cap (the authors' code; PSS used 1000)
 
@@ -124,6 +143,11 @@ HCA_SUCCESS_RISE = 1.0  # success: torso this far above its start height (the au
 STANDING_DROP = 0.132  # a HalfCheetah standing on flat ground settles with its torso this far below its start
 RAMP_SUCCESS_GROUND = HCA_SUCCESS_RISE + STANDING_DROP  # ground height where a standing torso reaches success
 PLATFORM_LENGTH = 20.0
+# the authors' HCA model (layout slab): the slab's centre, half length along the slope and half thickness, and
+# the box under its far end (centre x, half length, height; it stands on the floor)
+SLAB_CENTRE_X, SLAB_HALF_LENGTH, SLAB_HALF_THICKNESS = 8.0, 7.0, 1.0
+SLAB_BOX_X, SLAB_BOX_HALF_LENGTH, SLAB_BOX_HEIGHT = 15.0, 3.0, 1.0
+SLAB_MIN_SLOPE = 8.0  # degrees: below it the slab's near upper edge stands more than 1.6 cm above the floor
 STEP_DEPTH = 2.0
 STEPS_START_X = 1.0
 HCU_SUCCESS_X = 6.0
@@ -137,23 +161,33 @@ def _fmt_interval(lo: float, hi: float, lo_open: bool, hi_open: bool) -> str:
     return f"{'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
 
 
-def validate_geometry(name: str, **geometry: Any) -> dict[str, float]:
+def validate_geometry(name: str, **geometry: Any) -> dict[str, Any]:
     """Check an env's geometry without building it; return it normalised (floats, defaults filled).
+
+    A keyword of names (``hca``'s ``layout``) is kept only when it is not its default, so the
+    default's geometry is what it was before the keyword existed (``{"u": 8.0}``).
 
     Raises:
         ValueError: unknown env name, unknown keyword, a value that is not a number (a string
-            such as ``'0.3'`` and a bool are not) or one out of range;
-            the message names the parameter and its allowed values, e.g.
+            such as ``'0.3'`` and a bool are not) or one out of range, a layout not in
+            ``HCA_LAYOUTS``; the message names the parameter and its allowed values, e.g.
             ``hch: h must be in (0, 1] m, got -0.1``.
     """
     if name not in ENV_NAMES:
         raise ValueError(f"env name must be one of {list(ENV_NAMES)}, got {name!r}")
     bounds = _BOUNDS.get(name, {})
-    unknown = sorted(set(geometry) - set(bounds))
+    choices = _CHOICES.get(name, {})
+    unknown = sorted(set(geometry) - set(bounds) - set(choices))
     if unknown:
-        allowed = sorted(bounds) if bounds else "none"
+        allowed = sorted(set(bounds) | set(choices)) if bounds else "none"
         raise ValueError(f"{name}: unknown geometry keyword(s) {unknown}; allowed: {allowed}")
-    out: dict[str, float] = {}
+    picked: dict[str, str] = {}
+    for key, names in choices.items():
+        raw = geometry.get(key, names[0])
+        if not isinstance(raw, str) or raw not in names:
+            raise ValueError(f"{name}: {key} must be one of {', '.join(names)}, got {raw!r}")
+        picked[key] = raw
+    out: dict[str, Any] = {}
     for key, (lo, hi, lo_open, hi_open, unit) in bounds.items():
         raw = geometry.get(key, DEFAULT_GEOMETRY[name][key])
         interval = _fmt_interval(lo, hi, lo_open, hi_open)
@@ -165,6 +199,10 @@ def validate_geometry(name: str, **geometry: Any) -> dict[str, float]:
         if not ok:
             raise ValueError(f"{name}: {key} must be in {interval} {unit}, got {raw!r}")
         out[key] = val
+    if picked.get("layout") == "slab" and not SLAB_MIN_SLOPE <= out["u"] < _BOUNDS["hca"]["u"][1]:
+        raise ValueError(f"{name}: u must be in [{SLAB_MIN_SLOPE:g}, {_BOUNDS['hca']['u'][1]:g}) degrees with layout "
+                         f"slab (below {SLAB_MIN_SLOPE:g} the slab's near end stands above the floor), got {out['u']!r}")
+    out.update({k: v for k, v in picked.items() if v != choices[k][0]})
     if name == "hch":
         far_face = hurdle_x(out["d"]) + HURDLE_THICKNESS / 2
         if out["d"] <= far_face:  # cannot happen with the rule and d >= 2.2; kept as the contract
@@ -187,11 +225,71 @@ def ramp_success_x(u: float) -> float:
     return RAMP_FOOT_X + RAMP_SUCCESS_GROUND / math.tan(math.radians(u))
 
 
-def _obstacles(name: str, g: dict[str, float]) -> list[tuple[float, float, float]]:
+def _slab_corners(u: float) -> list[tuple[float, float]]:
+    """(x, z) of the slab's section at slope ``u`` degrees: near upper, far upper, far lower, near lower corner."""
+    a = math.radians(u)
+    tx, tz, nx, nz = math.cos(a), math.sin(a), -math.sin(a), math.cos(a)  # along the face, and its upward normal
+    L, T = SLAB_HALF_LENGTH, SLAB_HALF_THICKNESS
+    return [(SLAB_CENTRE_X + sl * L * tx + st * T * nx, sl * L * tz + st * T * nz)
+            for sl, st in ((-1, 1), (1, 1), (1, -1), (-1, -1))]
+
+
+def _slab_top(u: float) -> float:
+    """Height of the slab's highest edge (its far upper corner): 7 sin u + cos u."""
+    return _slab_corners(u)[1][1]
+
+
+def slab_ground_height(x: float, u: float) -> float:
+    """Terrain height at ``x`` on the authors' slab at slope ``u`` degrees: the highest of the floor,
+    the slab's section and the box under its far end."""
+    top = 0.0
+    if abs(x - SLAB_BOX_X) <= SLAB_BOX_HALF_LENGTH:
+        top = SLAB_BOX_HEIGHT
+    corners = _slab_corners(u)
+    for (x0, z0), (x1, z1) in zip(corners, corners[1:] + corners[:1], strict=True):
+        # the section is convex: its top at x is the highest of the edges that span x
+        if min(x0, x1) <= x <= max(x0, x1) and x0 != x1:
+            top = max(top, z0 + (x - x0) * (z1 - z0) / (x1 - x0))
+    return top
+
+
+def _slab_face_x(u: float, z: float) -> float:
+    """x where the slab's upper face (the line through its near and far upper corners) is ``z`` high."""
+    (x0, z0), _ = _slab_corners(u)[:2]
+    return x0 + (z - z0) / math.tan(math.radians(u))
+
+
+def hca_foot_x(u: float, layout: str = "ramp") -> float:
+    """x where HCA's climbing surface leaves the floor: the ramp's foot (5 m), or where the slab's upper
+    face meets the floor (its near upper corner where that stands above the floor, below 8.13 degrees)."""
+    if layout == "ramp":
+        return RAMP_FOOT_X
+    _check_layout(layout)
+    (x0, z0), _ = _slab_corners(u)[:2]
+    return x0 if z0 >= 0.0 else _slab_face_x(u, 0.0)
+
+
+def hca_success_x(u: float, layout: str = "ramp") -> float:
+    """x on HCA where the ground is 1.13 m high, so a standing torso is 1 m above its start (success)."""
+    if layout == "ramp":
+        return ramp_success_x(u)
+    _check_layout(layout)
+    return _slab_face_x(u, RAMP_SUCCESS_GROUND)
+
+
+def _check_layout(layout: str) -> None:
+    if layout not in HCA_LAYOUTS:
+        raise ValueError(f"hca: layout must be one of {', '.join(HCA_LAYOUTS)}, got {layout!r}")
+
+
+def _obstacles(name: str, g: dict[str, Any]) -> list[tuple[float, float, float]]:
     """(near x, far x, top height) of each obstacle, in track order."""
     if name == "hch":
         xc = hurdle_x(g["d"])
         return [(xc - HURDLE_THICKNESS / 2, xc + HURDLE_THICKNESS / 2, g["h"])]
+    if name == "hca" and g.get("layout") == "slab":
+        far = max(SLAB_BOX_X + SLAB_BOX_HALF_LENGTH, max(x for x, _ in _slab_corners(g["u"])))
+        return [(hca_foot_x(g["u"], "slab"), far, _slab_top(g["u"]))]
     if name == "hca":
         return [(RAMP_FOOT_X, ramp_top_x(g["u"]) + PLATFORM_LENGTH, RAMP_TOP_HEIGHT)]
     if name == "hcu":
@@ -228,12 +326,19 @@ def model_xml(name: str, **geometry: Any) -> str:
     return source.cheetah_xml(name, lambda world: _add_obstacles(world, name, g))
 
 
-def _add_obstacles(world: ET.Element, name: str, g: dict[str, float]) -> None:
+def _add_obstacles(world: ET.Element, name: str, g: dict[str, Any]) -> None:
     w = TRACK_HALF_WIDTH
     if name == "hch":
         (x0, x1, h), = _obstacles(name, g)
         _box(world, "hurdle", (0.5 * (x0 + x1), 0.0, h / 2), (HURDLE_THICKNESS / 2, w, h / 2))
         _finish_site(world, g["d"])
+    elif name == "hca" and g.get("layout") == "slab":
+        theta = math.pi - math.radians(g["u"])  # the authors' axisangle 0 1 0 theta (2.8 at 19.5 degrees)
+        quat = (math.cos(theta / 2), 0.0, math.sin(theta / 2), 0.0)
+        _box(world, "slab", (SLAB_CENTRE_X, 0.0, 0.0), (SLAB_HALF_LENGTH, w, SLAB_HALF_THICKNESS), quat)
+        _box(world, "slab_box", (SLAB_BOX_X, 0.0, SLAB_BOX_HEIGHT / 2),
+             (SLAB_BOX_HALF_LENGTH, w, SLAB_BOX_HEIGHT / 2))
+        _finish_site(world, hca_success_x(g["u"], "slab"), RAMP_SUCCESS_GROUND)
     elif name == "hca":
         u = math.radians(g["u"])
         length = RAMP_TOP_HEIGHT / math.sin(u)  # along the slope, foot to top edge
@@ -380,16 +485,20 @@ class HalfCheetahHurdleEnv(_TargetEnv):
 
 
 class HalfCheetahAscendingEnv(_TargetEnv):
-    """HCA: a ramp of slope ``u`` degrees rising to 2 m; success when the torso is 1 m above its start."""
+    """HCA: a ramp of slope ``u`` degrees rising to 2 m (``layout="slab"``: the authors' 14 m slab at that
+    slope); success when the torso is 1 m above its start."""
 
     family = "hca"
 
-    def __init__(self, u: float = 8.0, max_steps: int | None = None, **kwargs: Any):
-        super().__init__({"u": u}, max_steps=max_steps, **kwargs)
+    def __init__(self, u: float = 8.0, max_steps: int | None = None, layout: str = "ramp", **kwargs: Any):
+        super().__init__({"u": u, "layout": layout}, max_steps=max_steps, **kwargs)
+        self.layout = self.geometry.get("layout", HCA_LAYOUTS[0])
         self._tan_u = math.tan(math.radians(self.geometry["u"]))
         self._x_top = ramp_top_x(self.geometry["u"])
 
     def ground_height(self, x: float) -> float:
+        if self.layout == "slab":
+            return slab_ground_height(x, self.geometry["u"])
         if x < RAMP_FOOT_X:
             return 0.0
         if x < self._x_top:
@@ -404,7 +513,7 @@ class HalfCheetahAscendingEnv(_TargetEnv):
 
     def scene_extent(self) -> tuple[float, float, float]:
         # the foot of the ramp and the climb up to just past the success line
-        return -1.2, ramp_success_x(self.geometry["u"]) + 1.5, RAMP_SUCCESS_GROUND + 0.3
+        return -1.2, hca_success_x(self.geometry["u"], self.layout) + 1.5, RAMP_SUCCESS_GROUND + 0.3
 
 
 class HalfCheetahUpstairsEnv(_TargetEnv):
@@ -436,7 +545,7 @@ for _name, _cls in _CLASSES.items():
 def make(name: str, **kwargs: Any) -> gymnasium.Env:
     """Build env ``name`` (one of ``ENV_NAMES``) through ``gymnasium.make``.
 
-    Keywords: the geometry (hch: d, h; hca: u; hcu: h; hc: none) and ``max_steps``,
+    Keywords: the geometry (hch: d, h; hca: u, layout; hcu: h; hc: none) and ``max_steps``,
     ``render_mode``, ``width``, ``height``. Target envs render from the model's tracking
     camera. ``hc`` is HalfCheetah-v5 on the generated (identical, warning-free) cheetah model.
     ``max_steps`` (default: the registered cap, 500 for the targets, 1000 for ``hc``) is the
@@ -447,7 +556,7 @@ def make(name: str, **kwargs: Any) -> gymnasium.Env:
     """
     if name not in ENV_NAMES:
         raise ValueError(f"env name must be one of {list(ENV_NAMES)}, got {name!r}")
-    allowed = set(_BOUNDS.get(name, {})) | set(_MAKE_KEYWORDS)
+    allowed = set(_BOUNDS.get(name, {})) | set(_CHOICES.get(name, {})) | set(_MAKE_KEYWORDS)
     unknown = sorted(set(kwargs) - allowed)
     if unknown:
         raise ValueError(f"{name}: unknown keyword(s) {unknown}; allowed: {sorted(allowed)}")

@@ -383,7 +383,18 @@ def _check_section(prefix: str, schema: dict, values: Any) -> dict:
     return out
 
 
+HCA_LAYOUTS = ("ramp", "slab")  # envs.hca.layout (ist.envs.HCA_LAYOUTS; the first is the default)
+FAMILY_KEYS = {"hca": ("layout",)}  # keys of envs.<family> besides levels
+
+
 def _check_envs(values: Any) -> dict:
+    """``envs``: each family's levels, checked by :func:`ist.envs.validate_geometry`.
+
+    ``envs.hca.layout`` (``ramp``, the default, or ``slab``) is every HCA level's layout unless the level
+    names its own; it is folded into each level's geometry, where a slab level keeps ``layout: slab``
+    and a ramp level none (its geometry as before the key existed), so ``{family: {levels: [...]}}``
+    is the normalised form and checking it again gives it back.
+    """
     from ist.envs import validate_geometry  # deferred: importing envs loads MuJoCo
 
     if not isinstance(values, dict):
@@ -392,15 +403,23 @@ def _check_envs(values: Any) -> dict:
     for fam, spec in values.items():
         if fam not in FAMILIES:
             raise ParamError(f"envs.{fam} is not a target family; allowed: {', '.join(FAMILIES)}")
+        keys = ("levels",) + FAMILY_KEYS.get(fam, ())
+        if isinstance(spec, dict):
+            for key in spec:
+                if key not in keys:
+                    raise ParamError(f"envs.{fam}.{key} is not a known key; allowed under envs.{fam}: {', '.join(keys)}")
         levels = spec.get("levels") if isinstance(spec, dict) else None
-        if not isinstance(levels, list) or not levels or set(spec) != {"levels"}:
+        if not isinstance(levels, list) or not levels:
             raise ParamError(f"envs.{fam} must be {{levels: [geometry, ...]}} with at least one level, got {spec!r}")
+        defaults = {}
+        if "layout" in spec:
+            defaults["layout"] = _choice(*HCA_LAYOUTS)(f"envs.{fam}.layout", spec["layout"])
         checked = []
         for i, geom in enumerate(levels):
             if not isinstance(geom, dict):
                 raise ParamError(f"envs.{fam}.levels[{i}] must be a mapping of geometry keywords, got {geom!r}")
             try:
-                checked.append(validate_geometry(fam, **geom))
+                checked.append(validate_geometry(fam, **{**defaults, **geom}))
             except (TypeError, ValueError) as e:
                 raise ParamError(f"envs.{fam}.levels[{i}]: {e}") from None
         out[fam] = {"levels": checked}
@@ -519,8 +538,14 @@ def families(params: dict) -> list[str]:
 
 
 def level_name(family: str, geometry: dict) -> str:
-    """A short, stable name of one env level, e.g. ``hch_d2.2_h0.3`` (used in paths and metrics)."""
-    return family + "".join(f"_{k}{geometry[k]:g}" for k in sorted(geometry))
+    """A short, stable name of one env level, e.g. ``hch_d2.2_h0.3`` (used in paths and metrics).
+
+    The numbers in key order, then a layout other than the default ramp as a suffix: ``hca_u8`` is the
+    ramp at 8 degrees, ``hca_u8_slab`` the authors' slab at 8 degrees.
+    """
+    numbers = "".join(f"_{k}{geometry[k]:g}" for k in sorted(geometry) if k != "layout")
+    layout = geometry.get("layout", HCA_LAYOUTS[0])
+    return family + numbers + ("" if layout == HCA_LAYOUTS[0] else f"_{layout}")
 
 
 def target_levels(params: dict) -> list[tuple[str, dict]]:

@@ -243,7 +243,8 @@ def env_gallery(levels: Mapping[str, Sequence[Mapping[str, float]]], path: str |
             ax.axis("off")
             if c < len(lv):
                 ax.imshow(render_scene(name, lv[c], width, height))
-                title = " ".join(f"{k}={v:g}" + ("°" if k == "u" else " m") for k, v in lv[c].items())
+                title = " ".join(f"{k}={v:g}" + ("°" if k == "u" else " m") for k, v in lv[c].items() if k != "layout")
+                title += f" {lv[c]['layout']}" if lv[c].get("layout", "ramp") != "ramp" else ""
                 ax.set_title(f"{name}: {title}", fontsize=10)
     fig.tight_layout()
     try:

@@ -37,7 +37,9 @@ def obstacle(family: str, geometry: Mapping[str, float]) -> tuple[float, str]:
     if family == "hch":
         return envs.hurdle_x(geometry["d"]) - envs.HURDLE_THICKNESS / 2, f"x > {geometry['d']:g}"
     if family == "hca":
-        return envs.RAMP_FOOT_X, f"rise ≥ {envs.HCA_SUCCESS_RISE:g}, about x {envs.ramp_success_x(geometry['u']):.1f}"
+        layout = str(geometry.get("layout", "ramp"))
+        return envs.hca_foot_x(geometry["u"], layout), \
+            f"rise ≥ {envs.HCA_SUCCESS_RISE:g}, about x {envs.hca_success_x(geometry['u'], layout):.1f}"
     if family == "hcu":
         return envs.STEPS_START_X, f"x > {envs.HCU_SUCCESS_X:g}"
     raise ValueError(f"family must be one of hch, hca, hcu, got {family!r}")
@@ -50,11 +52,12 @@ def policy_reach(run: Run, params: Mapping[str, Any], *, inputs_dir: str | Path 
     ``params``: the study's; the skills are the study's (``inputs_dir``, its primitive skills in
     ``inputs_dir``/diayn unless ``diayn_dir`` says otherwise)."""
     from ist import envs, executor, transfer
+    from ist.runs import STUDY_DIAYN
     from ist.study.inputs import bound
     from ist.study.plan import episode_cap
 
     tp = params["transfer"]
-    diayn_dir = Path(inputs_dir) / "diayn" if diayn_dir is None else diayn_dir
+    diayn_dir = Path(inputs_dir) / STUDY_DIAYN if diayn_dir is None else diayn_dir
     agent, _ = transfer.load_policy(run.path / "policy.pt")
     cap = run.max_steps or episode_cap(tp, run.method)
     env = transfer.make_method_env(run.method, run.family, dict(run.geometry), cap,
