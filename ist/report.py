@@ -1,11 +1,10 @@
-"""Figures and tables: Fig. 1 (PCA spectrum), Fig. 6 (distillation loss), Fig. 7 (transfer returns),
-Table 1 (success rates), and the skills figure of DIAYN. Pure functions over plain data."""
+"""Figures of the default pipeline: Fig. 1 (PCA spectrum), Fig. 6 (distillation loss), Fig. 7 (transfer returns)
+and the skills figures of DIAYN; the labels of families and levels. Pure functions over plain data (tables: ist.study.tables)."""
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
-from typing import Iterable, Sequence
+from typing import Sequence
 
 import matplotlib
 
@@ -161,74 +160,8 @@ def plot_transfer(curves: dict[str, dict[str, list[np.ndarray]]], levels: Sequen
     return _save(fig, path)
 
 
-def bootstrap_ci(values: Sequence[float], n_boot: int = 2000, seed: int = 0, level: float = 0.95) -> tuple[float, float]:
-    """Percentile bootstrap interval of the mean (seeded, so tables are reproducible)."""
-    v = np.asarray(values, dtype=float)
-    if len(v) < 2:
-        return (float(v.mean()), float(v.mean())) if len(v) else (math.nan, math.nan)
-    rng = np.random.default_rng(seed)
-    means = v[rng.integers(0, len(v), size=(n_boot, len(v)))].mean(axis=1)
-    lo, hi = np.quantile(means, [(1 - level) / 2, (1 + level) / 2])
-    return float(lo), float(hi)
-
-
-def success_cell(rates: Sequence[float]) -> str:
-    """A Table 1 cell: '—' where no run ever succeeded, else the mean % (with a 95% CI over seeds)."""
-    rates = [r for r in rates if not math.isnan(r)]
-    if not rates:
-        return "n/a"
-    if max(rates) == 0:
-        return "—"
-    mean = 100 * float(np.mean(rates))
-    if len(rates) == 1:
-        return f"{mean:.1f}%"
-    lo, hi = bootstrap_ci(rates)
-    return f"{mean:.1f}% [{100 * lo:.1f}, {100 * hi:.1f}]"
-
-
-def success_table(runs: Iterable[dict], methods: Sequence[str], columns: Sequence[tuple[str, str]],
-                  labels: dict[str, str] | None = None) -> pd.DataFrame:
-    """Table 1: methods as rows, (family, level) columns; each run dict has method, level, success_rate.
-
-    ``labels`` maps a level name to its column heading (e.g. ``hch_d2.2_h0.3`` -> ``d=2.2 h=0.3``).
-    """
-    labels = labels or {}
-    runs = list(runs)
-    data = {}
-    for fam, level in columns:
-        col = []
-        for m in methods:
-            col.append(success_cell([r["success_rate"] for r in runs if r["method"] == m and r["level"] == level]))
-        data[(FAMILY_LABELS.get(fam, fam), labels.get(level, level))] = col
-    df = pd.DataFrame(data, index=[METHOD_LABELS.get(m, m) for m in methods])
-    df.columns = pd.MultiIndex.from_tuples(df.columns, names=["env", "level"])
-    df.index.name = "method"
-    return df
-
-
-def table_markdown(df: pd.DataFrame) -> str:
-    """Markdown with the family on a header row of its own, as the paper's Table 1."""
-    fams = [f for f, _ in df.columns]
-    levels = [lvl for _, lvl in df.columns]
-    head1 = "| Environment | " + " | ".join(f if i == 0 or fams[i - 1] != f else "" for i, f in enumerate(fams)) + " |"
-    head2 = "| | " + " | ".join(levels) + " |"
-    sep = "|---|" + "---|" * len(levels)
-    rows = [f"| {idx} | " + " | ".join(df.loc[idx]) + " |" for idx in df.index]
-    return "\n".join([head1, sep, head2, *rows]) + "\n"
-
-
 def level_label(geometry: dict) -> str:
-    """Column label of a level, as in the paper's Table 1: ``d=2.2 h=0.3``, ``u=8°``."""
-    return " ".join(f"{k}={v:g}°" if k == "u" else f"{k}={v:g}" for k, v in geometry.items())
-
-
-def flat_metrics(runs: Iterable[dict]) -> dict[str, float]:
-    """Flat DVC metrics: ``<method>.<level>.success_rate`` (mean over seeds) and friends."""
-    out: dict[str, list[float]] = {}
-    for r in runs:
-        # eval_mean_skills_success_rate and max_abs_zscore: skill methods only
-        for key in ("success_rate", "eval_success_rate", "eval_mean_skills_success_rate", "mean_return",
-                    "max_abs_zscore"):
-            if key in r:
-                out.setdefault(f"{r['method']}.{r['level']}.{key}", []).append(float(r[key]))
-    return {k: float(np.mean(v)) for k, v in sorted(out.items())}
+    """Column label of a level, as in the paper's Table 1: ``d=2.2 h=0.3``, ``u=8°``; ``u=8° slab`` for HCA's
+    slab layout (a layout other than the default is named after the numbers)."""
+    numbers = " ".join(f"{k}={v:g}°" if k == "u" else f"{k}={v:g}" for k, v in geometry.items() if k != "layout")
+    return f"{numbers} {geometry['layout']}" if geometry.get("layout", "ramp") != "ramp" else numbers

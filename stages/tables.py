@@ -11,8 +11,11 @@ from pathlib import Path
 import numpy as np
 
 from ist import diayn, pipeline, report, transfer
-from ist.io import read_json, read_tsv, write_json, write_text, write_tsv
+from ist.io import read_tsv, write_json, write_text, write_tsv
 from ist.params import FAMILIES, families, level_name, load, target_levels
+from ist.study.load import load_runs
+from ist.study.plan import Level
+from ist.study.tables import BOOTSTRAP_SENTENCE, run_metrics, study_table, table_markdown
 
 
 def main() -> None:
@@ -20,28 +23,29 @@ def main() -> None:
     tp = params["transfer"]
     methods = tp["methods"]
     levels = [(fam, geom, level_name(fam, geom)) for fam, geom in target_levels(params)]
-    runs = []
     for m in methods:
-        runs += read_json(pipeline.require(f"data/transfer/{m}/summary.json", f"transfer@{m}"))["runs"]
+        pipeline.require(f"data/transfer/{m}/summary.json", f"transfer@{m}")
     wanted = {lvl for _, _, lvl in levels}
-    runs = [r for r in runs if r["level"] in wanted]
+    # the same reading, bootstrap and table as the studies' (ist.study), over this run's data/transfer
+    runs = [r for r in load_runs("data/transfer", alpha=tp["alpha"]) if r.method in methods and r.level in wanted]
+    table = study_table(runs)
+    caps = ", ".join(f"{m.upper()} {tp['max_steps'][m]}" for m in methods)
+    md = table_markdown(table, [Level(fam, lvl, geom) for fam, geom, lvl in levels], alpha=table["alpha"].iloc[0]
+                        if len(table) else "auto", methods=methods)
+    write_text("reports/table.md",
+               f"Success rate (%) within {tp['episodes']} training episodes (seeds: {tp['seeds']}; episode cap in "
+               f"steps: {caps}), in brackets its 95 % interval. {BOOTSTRAP_SENTENCE}\n\n" + md)
+    write_text("reports/table.csv", table.to_csv(index=False))
+    write_json("reports/metrics.json", run_metrics(runs, table))
 
     labels = {lvl: report.level_label(geom) for _, geom, lvl in levels}
-    df = report.success_table(runs, methods, [(fam, lvl) for fam, _, lvl in levels], labels)
-    caps = ", ".join(f"{m.upper()} {tp['max_steps'][m]}" for m in methods)
-    write_text("reports/table.md",
-        f"Success rate within {tp['episodes']} training episodes (seeds: {tp['seeds']}; episode cap in steps: {caps}); "
-        "'—' = never succeeded.\n\n" + report.table_markdown(df))
-    write_text("reports/table.csv", df.to_csv())
-    write_json("reports/metrics.json", report.flat_metrics(runs))
-
     with pipeline.output_dir("reports/figures/transfer") as fig, pipeline.output_dir("reports/plots/transfer") as plots:
         draw(params, runs, levels, labels, fig, plots)
     from ist.render import env_gallery
 
     env_gallery({fam: params["envs"][fam]["levels"] for fam in FAMILIES}, "reports/figures/envs.png")
     draw_skills(params["pretrain"])
-    print(report.table_markdown(df))
+    print(md)
 
 
 def draw_skills(pre: dict) -> None:
@@ -60,14 +64,13 @@ def draw_skills(pre: dict) -> None:
             diayn.render_skill_gifs(agent, pre, gifs)
 
 
-def draw(params: dict, runs: list[dict], levels: list[tuple], labels: dict, fig: Path, plots: Path) -> None:
+def draw(params: dict, runs: list, levels: list[tuple], labels: dict, fig: Path, plots: Path) -> None:
     """Fig. 7 (returns per episode), the per-level TSVs for `dvc plots`, Fig. 8 (IST GIFs)."""
     tp = params["transfer"]
     methods = tp["methods"]
     returns = {m: {} for m in methods}
-    for r in runs:
-        rows = read_tsv(f"data/transfer/{r['method']}/{r['level']}/seed{r['seed']}/episodes.tsv")
-        returns[r["method"]].setdefault(r["level"], []).append(np.array([float(x["return"]) for x in rows]))
+    for r in sorted(runs, key=lambda r: r.seed):
+        returns[r.method].setdefault(r.level, []).append(r.returns)
     for fam in families(params):
         fam_levels = [lvl for f, _, lvl in levels if f == fam]
         report.plot_transfer({m: {labels[lvl]: v for lvl, v in per.items()} for m, per in returns.items()},

@@ -38,7 +38,8 @@ PAPER_EPISODES = 1000
 
 def _level_key(run: Run) -> tuple:
     fam = FAMILIES.index(run.family) if run.family in FAMILIES else len(FAMILIES)
-    return (fam, run.family, tuple(float(run.geometry[k]) for k in sorted(run.geometry)), run.level)
+    numbers = tuple(float(v) for k, v in sorted(run.geometry.items()) if k != "layout")
+    return (fam, run.family, numbers, str(run.geometry.get("layout", "ramp")), run.level)
 
 
 def _alpha_key(alpha: str) -> tuple:
@@ -221,6 +222,26 @@ def flat_metrics(table: pd.DataFrame, by: str = "alpha") -> dict[str, float]:
             out[f"{getattr(row, by)}.{row.method}.{row.level}.{key}"] = int(v) if key in ("seeds", "episodes") \
                 else float(v)
     return dict(sorted(out.items()))
+
+
+#: The run summaries' keys :func:`run_metrics` averages over seeds (the last two: skill methods only).
+RUN_METRIC_KEYS = ("success_rate", "eval_success_rate", "eval_mean_skills_success_rate", "mean_return",
+                   "max_abs_zscore")
+
+
+def run_metrics(runs: Iterable[Run], table: pd.DataFrame | None = None) -> dict[str, float]:
+    """The default run's flat DVC metrics: ``<method>.<level>.<key>``, each key of :data:`RUN_METRIC_KEYS` in a
+    run's summary averaged over its seeds, and, given ``table`` (:func:`study_table` of the same runs), the cell's
+    ``ci_low`` and ``ci_high``."""
+    out: dict[str, list[float]] = {}
+    for r in runs:
+        for key in RUN_METRIC_KEYS:
+            if key in r.summary:
+                out.setdefault(f"{r.method}.{r.level}.{key}", []).append(float(r.summary[key]))
+    flat = {k: float(np.mean(v)) for k, v in out.items()}
+    for row in (table.itertuples(index=False) if table is not None else ()):
+        flat[f"{row.method}.{row.level}.ci_low"], flat[f"{row.method}.{row.level}.ci_high"] = row.ci_low, row.ci_high
+    return dict(sorted(flat.items()))
 
 
 def cell_text(rate: float, lo: float, hi: float) -> str:
