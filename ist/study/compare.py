@@ -33,12 +33,12 @@ def first_episodes(run: Run, n: int) -> Run:
     return dataclasses.replace(run, success=run.success[:n], returns=run.returns[:n], lengths=run.lengths[:n])
 
 
-def matched_episodes(theirs: Iterable[Run], study: Iterable[Run]) -> tuple[list[Run], list[Run]]:
+def matched_episodes(runs: Iterable[Run], study: Iterable[Run]) -> tuple[list[Run], list[Run]]:
     """Both sets' runs of each cell both have, cut to the fewest training episodes of any of those runs.
 
     Cells that only one side has are left out.
     """
-    a, b = by_cell(theirs), by_cell(study)
+    a, b = by_cell(runs), by_cell(study)
     out_a: list[Run] = []
     out_b: list[Run] = []
     for key in a.keys() & b.keys():
@@ -48,20 +48,20 @@ def matched_episodes(theirs: Iterable[Run], study: Iterable[Run]) -> tuple[list[
     return out_a, out_b
 
 
-def cell_comparison(theirs: Sequence[Run], study: Sequence[Run], side: str) -> pd.DataFrame:
-    """Each cell of ``theirs`` beside the study's at the same (alpha, method, level), in ``theirs``' table order.
+def cell_comparison(runs: Sequence[Run], study: Sequence[Run], side: str) -> pd.DataFrame:
+    """Each cell of ``runs`` (a user's) beside the study's at the same (alpha, method, level), in ``runs``' table order.
 
-    Columns: alpha, method, level, seeds and episodes (``theirs``'), ``side``, ``side``_low, ``side``_high
+    Columns: alpha, method, level, seeds and episodes (``runs``'), ``side``, ``side``_low, ``side``_high
     (their rate and interval), study, study_low, study_high, study_seeds, study_episodes, difference
-    (theirs minus the study's) and its ci_low, ci_high. A cell of ``theirs`` with no study cell is left out.
+    (``runs`` minus the study's) and its ci_low, ci_high. A cell of ``runs`` with no study cell is left out.
     """
     cols = [*KEYS, "seeds", "episodes", "success_rate", "ci_low", "ci_high"]
-    mine = study_table(theirs)[cols].rename(columns={"success_rate": side, "ci_low": f"{side}_low",
+    users = study_table(runs)[cols].rename(columns={"success_rate": side, "ci_low": f"{side}_low",
                                                      "ci_high": f"{side}_high"})
     ref = study_table(study)[cols].rename(columns={"success_rate": "study", "ci_low": "study_low", "ci_high": "study_high",
                                                    "seeds": "study_seeds", "episodes": "study_episodes"})
-    df = mine.merge(ref, on=KEYS, how="inner")  # keeps their table's order
-    cells = [by_cell(theirs), by_cell(study)]
+    df = users.merge(ref, on=KEYS, how="inner")  # keeps the user's table order
+    cells = [by_cell(runs), by_cell(study)]
     ci = [bootstrap_difference_ci(*([r.success for r in c[k]] for c in cells))
           for k in zip(df.alpha, df.method, df.level, strict=True)]
     df["difference"] = df[side] - df.study
@@ -125,13 +125,13 @@ def compare_yours(runs_dir: str | Path = "data/transfer", study: Study = FIRST, 
     if not yours:
         raise ParamError(f"no transfer runs below {runs_dir}: run `dvc repro` (or `dvc exp run`) first, or name "
                          "another directory with --runs")
-    theirs = load_runs(study.runs)
-    df = cell_comparison(*matched_episodes(yours, theirs), side="yours")
+    study_runs = load_runs(study.runs)
+    df = cell_comparison(*matched_episodes(yours, study_runs), side="yours")
     if df.empty:
         arm = study.load_params()["study"]["arm_alpha"]
         raise ParamError(f"none of the {len(yours)} runs below {runs_dir} is of a study cell (alpha auto or "
                          f"{arm}, a Table 1 level): nothing to compare")
-    md = comparison_markdown(df, "yours", notes(yours, theirs, df, study.inputs))
+    md = comparison_markdown(df, "yours", notes(yours, study_runs, df, study.inputs))
     print(md, end="")
     if out is not None:
         write_text(out, md)

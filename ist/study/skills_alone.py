@@ -52,10 +52,11 @@ def skills_alone(params: Mapping[str, Any], *, inputs_dir: str | Path = "study/i
     ``diayn_dir`` says otherwise, its primitive skills: ist.study.inputs); ``params`` the study's."""
     from ist import envs, transfer
     from ist.params import level_name, target_levels
+    from ist.runs import STUDY_DIAYN
     from ist.study.inputs import bound
 
     tp = params["transfer"]
-    diayn_dir = Path(inputs_dir) / "diayn" if diayn_dir is None else diayn_dir
+    diayn_dir = Path(inputs_dir) / STUDY_DIAYN if diayn_dir is None else diayn_dir
     inputs = bound(inputs_dir, tp["input_clip"])
     cap = tp["max_steps"]["ist"] if isinstance(tp["max_steps"], Mapping) else tp["max_steps"]
     levels = target_levels({**params, "transfer": {**tp, "env": "all"}})
