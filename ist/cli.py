@@ -71,6 +71,12 @@ def _study_inputs(a):
     inputs.command(_study(a), a.force)
 
 
+def _study_front(a) -> int:
+    from ist.study.beside import front
+
+    return front(a.readme, a.check)
+
+
 def _authors_inspect(a) -> int:
     from ist.params import ParamError
 
@@ -127,6 +133,11 @@ def _args_inputs(p):
     _with_study(p)
 
 
+def _args_front(p):
+    p.add_argument("--readme", default="README.md", metavar="PATH", help="the README to redraw (default README.md)")
+    p.add_argument("--check", action="store_true", help="write nothing: exit status 1 and a diff where a block differs")
+
+
 def _args_inspect(p):
     p.add_argument("paths", nargs="+", metavar="PATH", help="checkpoint files (data/authors/...)")
 
@@ -146,6 +157,8 @@ COMMANDS: list[tuple[str, str, Callable, Callable]] = [
      _args_rebuilt_compare, _study_rebuilt_compare),
     ("study inputs", "write the study's inputs (its skills, primitive skills, key states' bound) from data/",
      _args_inputs, _study_inputs),
+    ("study front", "redraw the README's generated blocks (the figure's caption, the side-by-side table) from the "
+     "committed tables", _args_front, _study_front),
     ("authors inspect", "what an authors' checkpoint holds, as JSON", _args_inspect, _authors_inspect),
 ]
 

@@ -6,7 +6,8 @@ runs below episodes-<n>/) at its params file and writes into its reports (report
   differences.csv  ist_published and ist minus each other method, per level, with the 95 % interval
   table.md         per family: their skills' rows beside the first study's and the paper's
   metrics.json     flat: <episodes>.<method>.<level>.{success_rate,ci_low,ci_high,mean_return,seeds,episodes}
-  figures/         success_auto_<family>.png: the success rate over training, every method, mean over seeds
+  figures/         success_auto_<family>.png: the success rate over training, every method, mean over seeds;
+                   table1.png: the README's figure, every cell of the paper's Table 1, theirs and ours
 
     python stages/study_beside.py [--study authors] [--n-boot 10000]
 """
@@ -40,6 +41,7 @@ def main(st: Study, n_boot: int = study.N_BOOT) -> None:
         for fam in FAMILIES:
             fam_levels = [lv for lv in levels if lv.family == fam]
             study.plot_curves(runs, fam_levels, fig / study.figure_files("auto", fam)[1], kind="success")
+        beside.front_figure(grid, budget, first, levels, params, fig / beside.FRONT_FIGURE)
     print(f"{st.name}: {len(runs)} runs ({len(budget_runs)} at the budget's episodes), {len(table)} table rows")
     print(md)
 

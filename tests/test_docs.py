@@ -15,7 +15,9 @@ What is checked, in README.md and every docs/*.md:
 * every ``ist ...`` command (in a code block or span) names a subcommand of ``ist.cli.COMMANDS`` (or a
   group of them, ``ist study``), and each ``--option`` it gives is one of that subcommand's;
 * every page of docs/ is linked from the README, every page says first what it is for, and the
-  README is at most :data:`MAX_README_LINES` lines.
+  README is at most :data:`MAX_README_LINES` lines;
+* every figure a page shows (``![...](path)``) is a PNG in the repository, generated or not, and the
+  README's generated blocks are what ``ist study front`` draws from the committed tables.
 """
 
 from __future__ import annotations
@@ -34,7 +36,7 @@ from ist import params as ist_params
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
 DOCS = sorted((ROOT / "docs").glob("*.md"))
-MAX_README_LINES = 220
+MAX_README_LINES = 150
 
 # Paths the docs may name that are not in a fresh clone: each is written by a command the docs give.
 GENERATED = {
@@ -135,7 +137,7 @@ def schema_has(key: str) -> bool:
     parts = key.split(".")
     if parts[0] == "envs":
         return len(parts) <= 3 and (len(parts) == 1 or parts[1] in ist_params.FAMILIES) \
-            and (len(parts) < 3 or parts[2] == "levels")
+            and (len(parts) < 3 or parts[2] in ("levels",) + ist_params.FAMILY_KEYS.get(parts[1], ()))
     return any(_schema_has(schema, parts) for schema in SCHEMAS)
 
 
@@ -314,6 +316,117 @@ def test_every_docs_page_says_first_what_it_is_for():
 
 def test_the_readme_is_a_front_page():
     assert len(README.read_text().splitlines()) <= MAX_README_LINES
+
+
+IMAGE = re.compile(r"!\[(?:[^\]\\]|\\.)*\]\(([^)\s]+)")
+
+
+def check_images(text: str, md: Path) -> list[str]:
+    """Every figure the page shows is a PNG file (a figure under a generated path too: the page shows it)."""
+    _, _, prose = split_code(text)
+    problems = []
+    for target in IMAGE.findall(prose):
+        path = (md.parent / target.split("#")[0]).resolve()
+        if not path.is_file():
+            problems.append(f"figure ({target}): no such file")
+        elif path.read_bytes()[:8] != b"\x89PNG\r\n\x1a\n":
+            problems.append(f"figure ({target}): not a PNG")
+    return problems
+
+
+@pytest.mark.parametrize("page", PAGES, ids=IDS)
+def test_every_figure_shown_exists(page: Path):
+    assert check_images(page.read_text(), page) == []
+
+
+def test_check_images_catches_a_missing_figure_and_a_figure_that_is_not_a_png():
+    problems = check_images("![a](reports/study/no-such-figure.png) and ![b](README.md)\n", README)
+    assert problems == ["figure (reports/study/no-such-figure.png): no such file", "figure (README.md): not a PNG"]
+
+
+def test_the_readme_shows_the_studys_figure():
+    _, _, prose = split_code(README.read_text())
+    assert "reports/study/authors/figures/table1.png" in IMAGE.findall(prose)
+
+
+def test_ist_study_front_redraws_the_readmes_blocks_byte_for_byte():
+    """``ist study front --check`` (:func:`ist.study.beside.front`): the README's blocks are the committed tables'."""
+    from ist.study import beside
+    from ist.study.studies import STUDIES
+
+    blocks = beside.front_blocks(STUDIES["authors"], STUDIES["first"])
+    assert set(blocks) == set(beside.FRONT_BLOCKS)
+    text = README.read_text()
+    assert beside.redraw(text, blocks) == text
+    for name, body in blocks.items():
+        assert f"<!-- {name} -->\n{body}<!-- /{name} -->" in text
+    assert beside.front(README, check=True) == 0
+
+
+def test_ist_study_front_puts_back_a_changed_block_and_names_a_missing_one(tmp_path: Path, capsys):
+    from ist.params import ParamError
+    from ist.study import beside
+    from ist.study.studies import STUDIES
+
+    text = README.read_text()
+    edited = text.replace("| IST, our skills | 46.4 |", "| IST, our skills | 64.4 |", 1)
+    assert edited != text
+    readme = tmp_path / "README.md"
+    readme.write_text(edited)
+    assert beside.front(readme, check=True) == 1  # --check: a diff, nothing written
+    assert "-| IST, our skills | 64.4 |" in capsys.readouterr().out and readme.read_text() == edited
+    assert beside.front(readme) == 0 and readme.read_text() == text  # redrawn in place
+    readme.write_text(text.replace("<!-- /authors-figure -->", ""))
+    with pytest.raises(ParamError, match="authors-figure"):
+        beside.front(readme, studies=(STUDIES["authors"], STUDIES["first"]))
+
+
+def test_the_rate_grid_colours_each_cell_by_its_rate_in_its_column(tmp_path: Path):
+    """plot_rate_grid: a 100 % cell is the colour map's darkest, left of a 0 % cell's palest, then the grey of the
+    paper's '—'; a row of the wrong length is refused."""
+    import matplotlib
+    import matplotlib.image
+    import numpy as np
+
+    from ist.study.figures import plot_rate_grid
+    from ist.study.plan import Level
+
+    levels = [Level("hch", f"hch_d{d}_h0.3", {"d": d, "h": 0.3}) for d in (2.2, 3.2, 4.2, 5.2)]
+    path = plot_rate_grid([("IST", "a row", [(100.0, None, None), (0.0, None, None), "failure", None])], levels,
+                          tmp_path / "grid.png", "title")
+    img = matplotlib.image.imread(path)[..., :3]
+    cmap = matplotlib.colormaps["YlGnBu"]
+
+    def columns(rgb) -> np.ndarray:  # the pixel columns where the colour fills a cell's height, not a letter's
+        return np.nonzero((np.abs(img - np.asarray(rgb)[:3]).max(-1) < 0.02).sum(0) > 30)[0]
+
+    dark, pale, grey = columns(cmap(1.0)), columns(cmap(0.0)), columns((0.88, 0.88, 0.88))
+    assert min(len(dark), len(pale), len(grey)) > 50  # each a cell's width of pixels
+    assert dark.max() < pale.min() and pale.max() < grey.min()  # in the order of the cells
+    with pytest.raises(ValueError, match="4 cells"):
+        plot_rate_grid([("IST", "short", [None])], levels, tmp_path / "bad.png", "title")
+
+
+def test_the_readmes_figure_holds_the_readmes_table():
+    """Each row of the figure (:func:`ist.study.beside.front_rows`) has the cells of the README's table's row of the
+    same method and skills, to the table's 0.1 %."""
+    from ist.study import beside
+    from ist.study.studies import STUDIES
+
+    grid, budget, ours, levels, _ = beside._committed(STUDIES["authors"], STUDIES["first"])
+    table = {ln.split(" | ")[0][2:]: ln.strip("| \n").split(" | ")[1:]
+             for ln in beside.front_table(grid, budget, ours, levels).splitlines()[2:]}
+    rows = {label: cells for _, label, cells in beside.front_rows(grid, budget, ours, levels)}
+    pairs = [(front_label, fig_label) for front_label, where, m in beside.FRONT_ROWS
+             for _, fig_label, w, fm in beside.FIGURE_ROWS if (w, fm) == (where, m)]
+    assert len(pairs) == len(beside.FRONT_ROWS)  # every row of the table is in the figure
+    for front_label, fig_label in pairs:
+        shown = ["—" if c == "failure" else f"{c[0]:.1f}" for c in rows[fig_label]]
+        assert [c.strip("*") for c in table[front_label]] == shown, front_label
+    budget_row = rows["IST on their published skills, 1,000 episodes"]
+    assert [i for i, c in enumerate(budget_row) if c] == [[lv.name for lv in levels].index("hcu_h0.3")]
+    rate, lo, hi = budget_row[[lv.name for lv in levels].index("hcu_h0.3")]
+    assert lo < rate < hi and f"{rate:.1f} [{lo:.1f}, {hi:.1f}]" == table["IST, their published skills, 1000 episodes"][7]
 
 
 def test_removed_keys_are_gone_from_the_schema():

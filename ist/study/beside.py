@@ -9,22 +9,33 @@ what the first study trained on ours; methods that use no skills are shown from 
 * ``differences.csv``: ``method`` (``ist_published`` or ``ist``) minus ``versus``, per level, with the
   two-level bootstrap's 95 % interval (:func:`ist.study.tables.differences`), on the grid's runs;
 * ``table.md``: per family, every method on their skills beside the paper's Table 1 and the first
-  study's (our skills), the budget's rows beside the paper's in level, and the differences.
+  study's (our skills), the budget's rows beside the paper's in level, and the differences;
+* ``figures/table1.png``: the README's figure, every cell of the paper's Table 1, theirs and ours
+  (:func:`front_figure`).
+
+The README's generated blocks (:data:`FRONT_BLOCKS`: the figure with its caption, and
+:func:`front_table`) are drawn from the committed ``table.csv`` files by :func:`front`
+(``ist study front``; ``--check`` compares without writing).
 """
 
 from __future__ import annotations
 
+import difflib
+import sys
+from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 import pandas as pd
 
-from ist.params import FAMILIES
+from ist.io import write_text
+from ist.params import FAMILIES, ParamError
 from ist.report import FAMILY_LABELS
 from ist.study.load import Run, load_runs
 from ist.study.plan import Level, budget_dir, study_levels
 from ist.study.studies import Study, get
-from ist.study.tables import (BOOTSTRAP_SENTENCE, DIFFERENCE_COLUMNS, MISSING_CELL, N_BOOT, cell_text,
-                              difference_text, differences, paper_cell, study_table, verdict)
+from ist.study.figures import plot_rate_grid
+from ist.study.tables import (BOOTSTRAP_SENTENCE, DIFFERENCE_COLUMNS, MISSING_CELL, N_BOOT, PAPER_EPISODES,
+                              PAPER_TABLE1, cell_text, difference_text, differences, paper_cell, study_table, verdict)
 
 #: Rows of table.md, in order: (method, label). The first study's rows and the paper's follow each family.
 LABELS = {"ist_published": "IST, their published independent skills", "bias": "bias alone: clip(b) on every joint",
@@ -134,19 +145,156 @@ def front_table(grid: pd.DataFrame, budget: pd.DataFrame, first: pd.DataFrame, l
         cells = [f"*{paper_cell(m, lv.name)}*" if where == "paper" else src[where].get((m, lv.name), "·")
                  for lv in levels]
         rows.append(f"| {label} | " + " | ".join(cells) + " |")
-    for b in budget.itertuples(index=False):
-        label = next((lb for lb, where, m in FRONT_ROWS if where == "theirs" and m == b.method), b.method)
-        rows.append(f"| {label}, {b.episodes} episodes | "
-                    + " | ".join(cell_text(b.success_rate, b.ci_low, b.ci_high) if lv.name == b.level else ""
-                                 for lv in levels) + " |")
+    for (method, episodes), cells in _budget_cells(budget).items():
+        label = next((lb for lb, where, m in FRONT_ROWS if where == "theirs" and m == method), method)
+        rows.append(f"| {label}, {episodes} episodes | "
+                    + " | ".join(cell_text(*cells[lv.name]) if lv.name in cells else "" for lv in levels) + " |")
     return "\n".join(head + rows) + "\n"
 
 
-def front_from_reports(st: Study, first: Study) -> str:
-    """:func:`front_table` from the committed ``table.csv`` of ``st`` and of ``first`` (what the README quotes)."""
+def _budget_cells(budget: pd.DataFrame) -> dict[tuple[str, int], dict[str, tuple[float, float, float]]]:
+    """The budget's cells by (method, episodes), one row a pair: level -> (rate, low, high) as fractions."""
+    out: dict[tuple[str, int], dict[str, tuple[float, float, float]]] = {}
+    for b in budget.itertuples(index=False):
+        out.setdefault((b.method, int(b.episodes)), {})[b.level] = (b.success_rate, b.ci_low, b.ci_high)
+    return out
+
+
+def _committed(st: Study, first: Study) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame, list[Level], dict]:
+    """The committed tables: ``st``'s grid and budget rows, ``first``'s table, ``st``'s levels and params."""
     params = st.load_params()
     tab = pd.read_csv(st.reports / "table.csv", dtype={"alpha": str})
     budget_episodes = (params["study"]["budget"] or [{"episodes": float("inf")}])[0]["episodes"]
     grid, budget = tab[tab["episodes"] < budget_episodes], tab[tab["episodes"] >= budget_episodes]
     ours = pd.read_csv(first.reports / "table.csv", dtype={"alpha": str})
-    return front_table(grid, budget, ours, study_levels(params))
+    return grid, budget, ours, study_levels(params), params
+
+
+def front_from_reports(st: Study, first: Study) -> str:
+    """:func:`front_table` from the committed ``table.csv`` of ``st`` and of ``first`` (what the README quotes)."""
+    grid, budget, ours, levels, _ = _committed(st, first)
+    return front_table(grid, budget, ours, levels)
+
+
+#: The README's figure, ``<reports>/figures/table1.png``: one group a method, its rows (group, label, where, method),
+#: ``where`` as in :data:`FRONT_ROWS`. The budget's rows follow the row of their method (``theirs`` before ``ours``).
+FRONT_FIGURE = "table1.png"
+_PAPER = f"in the paper ({PAPER_EPISODES:,} episodes)"
+FIGURE_ROWS = (("IST", f"IST {_PAPER}", "paper", "ist"),
+               ("IST", "IST on their published skills", "theirs", "ist_published"),
+               ("IST", "IST on our distillation of their skills", "theirs", "ist"),
+               ("IST", "IST on our skills", "ours", "ist"),
+               ("PST", f"PST {_PAPER}", "paper", "pst"),
+               ("PST", "PST on their primitive skills", "theirs", "pst"), ("PST", "PST on our skills", "ours", "pst"),
+               ("PSS", f"PSS {_PAPER}", "paper", "pss"),
+               ("PSS", "PSS on their primitive skills", "theirs", "pss"), ("PSS", "PSS on our skills", "ours", "pss"),
+               ("SAC", f"SAC {_PAPER}", "paper", "sac"), ("SAC", "SAC, no skills", "ours", "sac"),
+               ("bias", "bias alone: IST's shared action b, no skills", "theirs", "bias"))
+
+
+def front_rows(grid: pd.DataFrame, budget: pd.DataFrame, first: pd.DataFrame,
+               levels: Sequence[Level]) -> list[tuple[str, str, list]]:
+    """The figure's rows (group, label, one cell a level: ``(rate, low, high)`` in %, ``"failure"``, ``None``).
+
+    The paper's cells have no interval; a budget row (``episodes`` >= the budget's) holds its one level.
+    """
+    def cells(df: pd.DataFrame) -> dict[tuple[str, str], tuple[float, float, float]]:
+        return {(r.method, r.level): (100 * r.success_rate, 100 * r.ci_low, 100 * r.ci_high)
+                for r in df.itertuples(index=False)}
+
+    src = {"theirs": cells(grid), "ours": cells(first[first["alpha"] == "auto"] if len(first) else first)}
+    rows: list[tuple[str, str, list]] = []
+    for group, label, where, m in FIGURE_ROWS:
+        if where == "paper":
+            paper = PAPER_TABLE1.get(m, {})
+            rows.append((group, label, [None if lv.name not in paper else "failure" if paper[lv.name] is None
+                                        else (paper[lv.name], None, None) for lv in levels]))
+        else:
+            rows.append((group, label, [src[where].get((m, lv.name)) for lv in levels]))
+    for (method, episodes), cells in _budget_cells(budget).items():
+        at = _figure_row(method)
+        if at is None:
+            continue
+        group, label = FIGURE_ROWS[at][:2]
+        i = max(k for k, r in enumerate(rows) if r[0] == group and r[1].startswith(label)) + 1
+        rows.insert(i, (group, f"{label}, {episodes:,} episodes",
+                        [tuple(100 * v for v in cells[lv.name]) if lv.name in cells else None for lv in levels]))
+    return rows
+
+
+def _figure_row(method: str) -> int | None:
+    """The index in :data:`FIGURE_ROWS` of a study's ``method`` (this study's row before the first's)."""
+    return next((i for where in ("theirs", "ours") for i, (_, _, w, m) in enumerate(FIGURE_ROWS)
+                 if w == where and m == method), None)
+
+
+def front_figure(grid: pd.DataFrame, budget: pd.DataFrame, first: pd.DataFrame, levels: Sequence[Level],
+                 params: Mapping[str, Any], path: str | Path) -> Path:
+    """``table1.png``: Table 1 on the authors' skills, on ours and the paper's, a heatmap with every cell's value."""
+    st = params["study"]
+    note = (f"The studies: mean over {len(st['seeds'])} seeds of the training episodes' success, {st['episodes']} "
+            f"episodes a run, with its 95 % bootstrap interval below; they compare with the paper's "
+            f"{PAPER_EPISODES:,} episodes in order, not in level{_except_budget(params)}.\nThe paper: Table 1, in "
+            f"italics (no interval); '—' where it reports failure. Blank: not run. Their skills: the authors' "
+            f"published checkpoints (data/authors).")
+    return plot_rate_grid(front_rows(grid, budget, first, levels), levels, path,
+                          "Table 1 three ways: success rate (%) in the paper, on the authors' published skills "
+                          "and on ours", note)
+
+
+def _except_budget(params: Mapping[str, Any]) -> str:
+    """``, except the rows at 1,000 episodes`` (the budget's episodes), or nothing where the study has no budget."""
+    budgets = sorted({int(b["episodes"]) for b in params["study"]["budget"] or []})
+    return f", except the rows at {' and '.join(f'{e:,}' for e in budgets)} episodes" if budgets else ""
+
+
+#: The README's generated blocks, each between ``<!-- name -->`` and ``<!-- /name -->``.
+FRONT_BLOCKS = ("authors-figure", "authors-front")
+
+
+def front_blocks(st: Study, first: Study) -> dict[str, str]:
+    """Each of :data:`FRONT_BLOCKS`' text from the committed tables of ``st`` and ``first``: the figure's image
+    and caption, and :func:`front_table`."""
+    grid, budget, ours, levels, params = _committed(st, first)
+    s = params["study"]
+    figure = (f"![Table 1 three ways: the paper's, on the authors' published skills and on ours, one row a method "
+              f"and its skills, one column a level]({(st.reports / 'figures' / FRONT_FIGURE).as_posix()})\n\n"
+              f"*{len(s['seeds'])} seeds × {s['episodes']} episodes a cell, 95 % bootstrap intervals; the paper's "
+              f"cells are at {PAPER_EPISODES:,} episodes, so compare in order, not in level{_except_budget(params)}.*\n")
+    return {"authors-figure": figure, "authors-front": front_table(grid, budget, ours, levels)}
+
+
+def redraw(text: str, blocks: Mapping[str, str]) -> str:
+    """``text`` with each generated block (``<!-- name -->`` ... ``<!-- /name -->``) replaced by ``blocks[name]``."""
+    for name, body in blocks.items():
+        start, end = f"<!-- {name} -->\n", f"<!-- /{name} -->"
+        if text.count(start) != 1 or text.count(end) != 1 or text.index(start) > text.index(end):
+            raise ParamError(f"README: needs one '<!-- {name} -->' line and one '<!-- /{name} -->' after it; "
+                             f"allowed blocks: {', '.join(blocks)}")
+        i, j = text.index(start) + len(start), text.index(end)
+        text = text[:i] + body + text[j:]
+    return text
+
+
+def front(readme: str | Path = "README.md", check: bool = False, studies: tuple[Study, Study] | None = None) -> int:
+    """``ist study front``: redraw the README's generated blocks from the committed tables, in place.
+
+    With ``check`` nothing is written: exit status 1 and a diff where the README's blocks differ, else 0.
+    A missing README or block marker is a :class:`ParamError`.
+    """
+    st, first = studies or (get("authors"), get("first"))
+    readme = Path(readme)
+    if not readme.is_file():
+        raise ParamError(f"--readme: no such file {readme}")
+    text = readme.read_text()
+    new = redraw(text, front_blocks(st, first))
+    if new == text:
+        print(f"{readme}: its generated blocks ({', '.join(FRONT_BLOCKS)}) are current")
+        return 0
+    if check:
+        sys.stdout.writelines(difflib.unified_diff(text.splitlines(True), new.splitlines(True), str(readme),
+                                                   f"{readme} (redrawn)"))
+        return 1
+    write_text(readme, new)
+    print(f"{readme}: redrew {', '.join(FRONT_BLOCKS)}")
+    return 0

@@ -101,3 +101,74 @@ def figure_files(alpha: str, family: str) -> tuple[str, str]:
     """The names of one temperature's and family's figures: ``return_<alpha>_<family>.png``, ``success_...``."""
     a = format_alpha(alpha)
     return f"return_{a}_{family}.png", f"success_{a}_{family}.png"
+
+
+#: The families' obstacles, under their labels in :func:`plot_rate_grid`.
+FAMILY_WORDS = {"hch": "hurdles", "hca": "ramps", "hcu": "stairs"}
+#: A cell of :func:`plot_rate_grid`: ``None`` (no run), ``"failure"`` (the paper's '—'), or (rate, low, high) in %,
+#: ``low`` and ``high`` ``None`` where no interval exists (the paper's cells).
+GridCell = tuple[float, float | None, float | None] | str | None
+
+
+def plot_rate_grid(rows: Sequence[tuple[str, str, Sequence[GridCell]]], levels: Sequence[Level], path: str | Path,
+                   title: str, note: str = "") -> Path:
+    """A heatmap of success rates: one row a (group, label, cells), one column a level, the value in each cell.
+
+    Each cell is coloured by its rate (0-100 %) and prints it, with its 95 % interval below where it has one;
+    ``"failure"`` prints '—' on grey, ``None`` is left blank; a row without intervals (the paper's) is in italics.
+    A white line separates the groups (one a method) and the families, whose names head their columns.
+    """
+    if any(len(cells) != len(levels) for _, _, cells in rows):
+        raise ValueError(f"every row needs {len(levels)} cells, one a level")
+    n_rows, n_cols = len(rows), len(levels)
+    fig, ax = plt.subplots(figsize=(1.4 * n_cols + 3.8, 0.56 * n_rows + 1.8))
+    cmap = matplotlib.colormaps["YlGnBu"]
+    norm = matplotlib.colors.Normalize(0.0, 100.0)
+    for i, (_, _, cells) in enumerate(rows):
+        for j, cell in enumerate(cells):
+            if cell is None:
+                continue  # blank: no run
+            if cell == "failure":
+                ax.add_patch(plt.Rectangle((j, i), 1, 1, color="0.88"))
+                ax.text(j + 0.5, i + 0.5, "—", ha="center", va="center", fontsize=11, style="italic")
+                continue
+            rate, lo, hi = cell
+            ax.add_patch(plt.Rectangle((j, i), 1, 1, color=cmap(norm(rate))))
+            ink = "white" if rate > 55 else "black"
+            if lo is None or hi is None:
+                ax.text(j + 0.5, i + 0.5, f"{rate:.1f}", ha="center", va="center", color=ink, fontsize=12,
+                        style="italic")
+            else:
+                ax.text(j + 0.5, i + 0.34, f"{rate:.1f}", ha="center", va="center", color=ink, fontsize=12,
+                        weight="bold")
+                ax.text(j + 0.5, i + 0.74, f"[{lo:.1f}, {hi:.1f}]", ha="center", va="center", color=ink, fontsize=9.5)
+    groups = [g for g, _, _ in rows]
+    for i in range(1, n_rows):
+        if groups[i] != groups[i - 1]:
+            ax.axhline(i, color="white", lw=4)
+    fams = [lv.family for lv in levels]
+    for j in range(1, n_cols):
+        if fams[j] != fams[j - 1]:
+            ax.axvline(j, color="white", lw=4)
+    ax.set_xlim(0, n_cols)
+    ax.set_ylim(n_rows, 0)
+    ax.set_xticks([j + 0.5 for j in range(n_cols)], [lv.label for lv in levels], fontsize=11)
+    ax.xaxis.tick_top()
+    ax.set_yticks([i + 0.5 for i in range(n_rows)], [label for _, label, _ in rows], fontsize=11)
+    for tick, (_, _, cells) in zip(ax.get_yticklabels(), rows, strict=True):
+        if all(c is None or c == "failure" or c[1] is None for c in cells):
+            tick.set_style("italic")  # a row without intervals: the paper's
+    ax.tick_params(length=0)
+    for spine in ax.spines.values():
+        spine.set_visible(False)
+    starts = [j for j in range(n_cols) if j == 0 or fams[j] != fams[j - 1]]
+    for k, j0 in enumerate(starts):
+        j1 = starts[k + 1] if k + 1 < len(starts) else n_cols
+        fam = FAMILY_LABELS.get(fams[j0], fams[j0])
+        ax.text((j0 + j1) / 2, -0.75, f"{fam} ({FAMILY_WORDS[fams[j0]]})" if fams[j0] in FAMILY_WORDS else fam,
+                ha="center", va="bottom", fontsize=12, weight="bold")
+    ax.set_title(title, fontsize=13, pad=64, loc="left", weight="bold")
+    if note:
+        fig.text(0.01, 0.0, note, fontsize=10, va="top", ha="left", wrap=False)
+    fig.tight_layout()
+    return _save(fig, path)
