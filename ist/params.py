@@ -343,6 +343,19 @@ def _budget(key: str, v: Any) -> list[dict] | None:
     return out or None
 
 
+def _layout_group(key: str, v: Any) -> dict | None:
+    """study.slab: null, or {methods, levels}: those methods on those HCA levels (by name, e.g. hca_u8) with the
+    ramp laid out as the authors' slab (envs.hca.layout: slab), at the grid's seeds and episodes."""
+    if v is None:
+        return None
+    if not isinstance(v, dict) or set(v) != {"methods", "levels"}:
+        raise ParamError(f"{key} must be null or a mapping of methods and levels, got {v!r}")
+    levels = _level_names(f"{key}.levels", v["levels"])
+    if any(not n.startswith("hca_") or n.endswith("_slab") for n in levels):
+        raise ParamError(f"{key}.levels must name ramp levels of hca (such as hca_u8), got {levels}")
+    return {"methods": _methods(f"{key}.methods", v["methods"]), "levels": levels}
+
+
 def _reuse(key: str, v: Any) -> dict[str, str]:
     """study.reuse: {method: study name} whose runs a study's tables show as its own (its skills play no part)."""
     if not isinstance(v, dict) or any(m not in ALL_METHODS or not isinstance(n, str) for m, n in v.items()):
@@ -362,6 +375,7 @@ STUDY_SCHEMA: dict[str, Any] = {
         "by_level": _method_subset,  # methods whose units train one population a level (ist.study.plan.Unit)
         "budget": Optional(_budget, None),  # units at another number of episodes (episodes-<n>/ below the runs)
         "reuse": Optional(_reuse, {}),  # methods whose runs come from another study, e.g. {sac: first}
+        "slab": Optional(_layout_group, None),  # methods on HCA levels laid out as the authors' slab
     },
 }
 

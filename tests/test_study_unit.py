@@ -358,7 +358,7 @@ def test_the_authors_study_plans_its_five_methods_on_nine_levels_and_the_papers_
     params = st.load_params()
     assert params["transfer"]["skill_obs"] == "world" and params["study"]["reuse"] == {"sac": "first"}
     us = plan.units(params)
-    grid = [u for u in us if not u.budget]
+    grid = [u for u in us if not u.budget and not u.layout]
     assert [u.name for u in grid[:5]] == ["auto-ist_published-hch", "auto-bias-hch", "auto-pst-hch", "auto-pss-hch",
                                           "auto-ist-hch"]
     assert len(grid) == 15 and {u.method for u in grid} == {"ist_published", "bias", "pst", "pss", "ist"}
@@ -383,3 +383,31 @@ def test_the_authors_study_plans_its_five_methods_on_nine_levels_and_the_papers_
     first = STUDIES["first"].load_params()
     assert first["study"]["methods"] == ["ist", "pst", "pss", "sac"] and first["study"]["budget"] is None
     assert len(plan.units(first)) == 16
+
+
+def test_the_authors_study_plans_the_slab_beside_the_ramp():
+    """study.slab: ist_published and bias on HCA u=8 and 13.76 laid out as the authors' slab, in their own
+    directory, one population each, trained on envs that are the slab (not the ramp of the same u)."""
+    from ist import envs
+    from ist.params import STUDY_SCHEMA, validate
+    from ist.study import plan
+    from ist.study.studies import STUDIES
+
+    params = STUDIES["authors"].load_params()
+    slab = [u for u in plan.units(params) if u.layout]
+    assert [u.name for u in slab] == ["slab-auto-ist_published-hca", "slab-auto-bias-hca"]
+    u = slab[0]
+    assert u.path == "alpha-auto/ist_published/hca-slab" and u.members == 6 and u.shards == 1 and u.episodes == 150
+    assert [lv.name for lv in u.levels] == ["hca_u8_slab", "hca_u13.76_slab"]
+    up = plan.unit_params(params, u)
+    assert up["envs"]["hca"]["levels"] == [{"u": 8.0, "layout": "slab"}, {"u": 13.76, "layout": "slab"}]
+    env = envs.make("hca", **up["envs"]["hca"]["levels"][0], max_steps=10)
+    try:
+        assert env.unwrapped.layout == "slab"
+    finally:
+        env.close()
+    grid = {x.path for x in plan.units(params) if not x.layout}
+    assert not {x.path for x in slab} & grid  # never in a grid unit's directory
+    bad = {**params, "study": {**params["study"], "slab": {"methods": ["bias"], "levels": ["hch_d2.2_h0.3"]}}}
+    with pytest.raises(ParamError, match=r"study\.slab\.levels must name ramp levels of hca"):
+        validate(bad, STUDY_SCHEMA)

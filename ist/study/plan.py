@@ -74,6 +74,9 @@ class Unit:
     one after another, each level written when done, so a unit longer than a session resumes from
     the levels in git on a fresh checkout (a checkpoint only survives where the work tree is kept).
 
+    A unit of ``study.slab`` is named ``slab-auto-<method>-hca`` and lies in ``alpha-auto/<method>/hca-slab/``:
+    its levels are the named HCA levels laid out as the authors' slab (``hca_u8_slab``).
+
     ``name`` (e.g. ``auto-ist-hch``, ``0.5-pss-hch``) is unique in the study; ``path`` is the unit's
     directory relative to the runs root (``alpha-auto/ist/hch``). A unit of ``study.budget`` (another
     number of episodes: the paper's 1,000) is named ``<episodes>ep-auto-<method>-<family>`` and lies
@@ -96,11 +99,13 @@ class Unit:
     threads: int = 1
     shards: int = 1
     budget: bool = False  # a unit of study.budget (its own episodes), below episodes-<n>/
+    layout: str | None = None  # study.slab's units: the HCA layout their levels have (their directory's suffix)
 
     @property
     def path(self) -> str:
         prefix = f"{budget_dir(self.episodes)}/" if self.budget else ""
-        return f"{prefix}{alpha_dir(self.alpha)}/{self.method}/{self.family}"
+        suffix = f"-{self.layout}" if self.layout else ""
+        return f"{prefix}{alpha_dir(self.alpha)}/{self.method}/{self.family}{suffix}"
 
     @property
     def members(self) -> int:
@@ -162,15 +167,22 @@ def units(params: Mapping[str, Any], *, seeds: Sequence[int] | None = None, epis
             raise ParamError(f"{key}: unknown level {unknown[0]!r}; allowed: {', '.join(lv.name for lv in known)}")
         return [tuple(lv for lv in known if lv.family == fam and lv.name in names) for fam in FAMILIES]
 
-    # (alpha, levels, methods, episodes, budget) a unit's group
-    grid = [("auto", tuple(study_levels(params, [fam])), methods, episodes, False) for fam in families]
+    # (alpha, levels, methods, episodes, budget, layout) a unit's group; layout None: the levels as envs gives them
+    grid = [("auto", tuple(study_levels(params, [fam])), methods, episodes, False, None) for fam in families]
     if arm_alpha is not None:
-        grid += [(format_alpha(arm_alpha), lv, methods, episodes, False) for lv in pick("study.arm_levels", arm_levels)]
+        grid += [(format_alpha(arm_alpha), lv, methods, episodes, False, None)
+                 for lv in pick("study.arm_levels", arm_levels)]
     for group in st.get("budget") or []:
-        grid += [("auto", lv, group["methods"], group["episodes"], True) for lv in pick("study.budget.levels",
-                                                                                      group["levels"])]
+        grid += [("auto", lv, group["methods"], group["episodes"], True, None)
+                 for lv in pick("study.budget.levels", group["levels"])]
+    slab = st.get("slab")
+    if slab:
+        (hca,) = [lv for lv in pick("study.slab.levels", slab["levels"]) if lv]
+        levels = tuple(Level(lv.family, level_name(lv.family, {**lv.geometry, "layout": "slab"}),
+                             {**lv.geometry, "layout": "slab"}) for lv in hca)
+        grid.append(("auto", levels, slab["methods"], episodes, False, "slab"))
     out = []
-    for alpha, levels, group_methods, n_episodes, is_budget in grid:
+    for alpha, levels, group_methods, n_episodes, is_budget, layout in grid:
         if not levels:  # a family with no arm (or budget) level
             continue
         fam = levels[0].family
@@ -178,11 +190,12 @@ def units(params: Mapping[str, Any], *, seeds: Sequence[int] | None = None, epis
             if m not in ALL_METHODS:
                 raise ValueError(f"unknown method {m!r}; allowed: {', '.join(ALL_METHODS)}")
             name = f"{n_episodes}ep-{alpha}-{m}-{fam}" if is_budget else f"{alpha}-{m}-{fam}"
-            out.append(Unit(name=name, method=m, family=fam, alpha=alpha, seeds=tuple(seeds),
-                            episodes=n_episodes, levels=levels,
+            out.append(Unit(name=f"{layout}-{name}" if layout else name, method=m, family=fam, alpha=alpha,
+                            seeds=tuple(seeds), episodes=n_episodes, levels=levels,
                             max_steps=episode_cap(tp, m), eval_episodes=int(tp.get("eval_episodes", 5)),
                             evals=1 if m == "sac" else 2, threads=threads,
-                            shards=len(levels) if m in by_level and not is_budget else 1, budget=is_budget))
+                            shards=len(levels) if m in by_level and not is_budget and not layout else 1,
+                            budget=is_budget, layout=layout))
     return out
 
 

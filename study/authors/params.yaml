@@ -50,4 +50,6 @@ study:             # Table 1 on the authors' skills (docs/results.md, "The autho
                          # (episodes-1000/ below the runs): each group's methods on each of its levels
   - {episodes: 1000, methods: [ist_published], levels: [hcu_h0.3]}
   - {episodes: 1000, methods: [bias, ist_published, pst, pss, sac], levels: [hch_d2.2_h0.3]}  # the hurdle column
+  slab: {methods: [ist_published, bias], levels: [hca_u8, hca_u13.76]}  # the ramp as the authors built it
+                         # (envs.hca.layout: slab) beside today's, at the grid's seeds and episodes
   reuse: {sac: first}    # SAC's runs are the first study's (no skills: the same runs); bias's serve both tables
