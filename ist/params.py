@@ -15,6 +15,10 @@ from typing import Any, Callable
 
 import yaml
 
+from ist.methods import ALL_METHODS as _ALL_METHODS
+from ist.methods import EXTRA_METHODS as _EXTRA_METHODS
+from ist.methods import PAPER_METHODS, REGISTRY
+
 
 class ParamError(ValueError):
     """A params.yaml value that the pipeline cannot use."""
@@ -104,11 +108,8 @@ def _n_components(key: str, v: Any) -> int | str:
     return _int(1)(key, v)
 
 
-METHODS = ("ist", "pst", "pss", "sac")  # the paper's four (Table 1; the study's grid)
-# Beyond the paper: IST composing the authors' published independent skills (pretrain.source: authors
-# only), and IST with every skill action 0 (clip(b) on all joints). Both are IST with other skills.
-EXTRA_METHODS = ("ist_published", "bias")
-ALL_METHODS = METHODS + EXTRA_METHODS
+# The paper's four (Table 1; the study's grid), then the methods beyond it: one record each in ist.methods
+METHODS, EXTRA_METHODS, ALL_METHODS = PAPER_METHODS, _EXTRA_METHODS, _ALL_METHODS
 SOURCES = ("diayn", "authors")  # pretrain.source: train DIAYN, or import the authors' six skills (data/authors)
 # What the DIAYN discriminator sees (the names of ist.diayn.DISC_FEATURES; kept literal here so that
 # checking params does not import torch: tests/test_params.py checks that the two agree).
@@ -397,7 +398,7 @@ def _check_section(prefix: str, schema: dict, values: Any) -> dict:
     return out
 
 
-HCA_LAYOUTS = ("ramp", "slab")  # envs.hca.layout (ist.envs.HCA_LAYOUTS; the first is the default)
+HCA_LAYOUTS = ("ramp", "slab")  # envs.hca.layout (ist.geometry.HCA_LAYOUTS; the first is the default)
 FAMILY_KEYS = {"hca": ("layout",)}  # keys of envs.<family> besides levels
 
 
@@ -409,7 +410,7 @@ def _check_envs(values: Any) -> dict:
     and a ramp level none (its geometry as before the key existed), so ``{family: {levels: [...]}}``
     is the normalised form and checking it again gives it back.
     """
-    from ist.envs import validate_geometry  # deferred: importing envs loads MuJoCo
+    from ist.geometry import validate_geometry
 
     if not isinstance(values, dict):
         raise ParamError(f"envs must map each of {', '.join(FAMILIES)} to {{levels: [...]}}, got {values!r}")
@@ -489,10 +490,12 @@ def _check_across(out: dict) -> None:
                              f"(a batch is drawn from the buffer), got {g['batch_size']}")
     if "pretrain" in out:
         _check_pretrain(out["pretrain"])
-        if "ist_published" in out["transfer"]["methods"] and out["pretrain"]["source"] != "authors":
-            raise ParamError("transfer.methods: ist_published composes the authors' published independent skills "
-                             "and needs pretrain.source: authors (their primitive skills' key states bound its "
-                             f"inputs), got pretrain.source: {out['pretrain']['source']}")
+        for m in out["transfer"]["methods"]:
+            need = REGISTRY[m].source
+            if need is not None and out["pretrain"]["source"] != need:
+                raise ParamError(f"transfer.methods: {m} ({REGISTRY[m].summary}) needs pretrain.source: {need} (the "
+                                 f"key states of those primitive skills bound its inputs), got pretrain.source: "
+                                 f"{out['pretrain']['source']}")
     d = out.get("distill")
     if d is not None and d["val_fraction"] + d["test_fraction"] >= 1.0:
         raise ParamError(f"distill.val_fraction + distill.test_fraction must be < 1 (the rest trains), got "

@@ -14,8 +14,9 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from ist.io import atomic_path  # noqa: E402
+from ist.methods import REGISTRY  # noqa: E402
 
-METHOD_LABELS = {"ist": "IST", "pst": "PST", "pss": "PSS", "sac": "SAC"}
+METHOD_LABELS = {name: m.label for name, m in REGISTRY.items()}  # ist.methods: one record a method
 FAMILY_LABELS = {"hch": "HCH", "hca": "HCA", "hcu": "HCU"}
 
 

@@ -20,16 +20,16 @@ from typing import Any
 
 from ist import executor, pipeline, transfer
 from ist.io import write_json, write_tsv
+from ist.methods import REGISTRY
 from ist.params import ParamError, level_name, target_levels
 
-# what a skill method reads: (file whose digest keys the checkpoint, the stage that makes it), and its directories
-UPSTREAM = {"ist": ("data/skills/skills.pt", "distill_skills"), "pst": ("data/diayn/policy.pt", "pretrain_diayn"),
-            "pss": ("data/diayn/policy.pt", "pretrain_diayn")}
-DIRS = {"ist": {"skills_dir": "data/skills"}, "pst": {"diayn_dir": "data/diayn"}, "pss": {"diayn_dir": "data/diayn"}}
+# what a skill method reads (its record in ist.methods): the file whose digest keys the checkpoint and what makes it;
+# the directories its skill set is read from; whether the key states' input bound applies to its skills
+UPSTREAM = {n: m.upstream for n, m in REGISTRY.items() if m.upstream}
+SKILL_DIRS = {"independent": {"skills_dir": "data/skills"}, "primitive": {"diayn_dir": "data/diayn"}}
+DIRS = {n: SKILL_DIRS[m.skills] for n, m in REGISTRY.items() if m.skills in SKILL_DIRS}
 KEY_STATES = ("data/collect/data.npz", "collect_states_actions")
-# ist_published composes the authors' published skills, shipped in the repository (data/authors)
-UPSTREAM["ist_published"] = ("data/authors/IcaNet.115.pt", "git checkout (data/authors ships with the repository)")
-BOUNDED = ("ist", "pst", "pss", "ist_published")  # the methods whose skills read the key states' input bound
+BOUNDED = tuple(n for n, m in REGISTRY.items() if m.bounded)
 # the study's own copies (ist.study.inputs): IST's skills, the key states' bound in place of the key states, and
 # the primitive skills (a directory as data/diayn); and what writes them
 STUDY_SKILLS, STUDY_BOUND, STUDY_DIAYN = "skills.pt", "key_states_bound.json", "diayn"
@@ -62,7 +62,7 @@ def method_jobs(method: str, params: dict, stage: str = "transfer",
     tp = params["transfer"]
     dirs = dict(DIRS.get(method, {}))
     upstream_file = UPSTREAM.get(method)
-    if inputs_dir is not None and method == "ist":
+    if inputs_dir is not None and REGISTRY[method].skills == "independent":
         dirs["skills_dir"] = str(inputs_dir)
         upstream_file = (Path(inputs_dir) / STUDY_SKILLS, STUDY_INPUTS_CMD)
     if inputs_dir is not None and "diayn_dir" in dirs:  # PST, PSS: the study's copy of the primitive skills
@@ -72,7 +72,7 @@ def method_jobs(method: str, params: dict, stage: str = "transfer",
     if upstream_file:
         upstream = hashlib.md5(pipeline.require(*upstream_file).read_bytes()).hexdigest()
     kwargs: dict[str, Any] = {"device": params["device"], "compile": params["compile"]}
-    if method == "bias":  # IST's |Z^| skills, every action 0: no skills to read, no inputs to bound
+    if REGISTRY[method].skills == "zero":  # IST's |Z^| skills, every action 0: no skills to read, no inputs to bound
         kwargs["bias_skills"] = bias_skills(params)
     if method in BOUNDED:  # the skills' input bound, from the key states S~ (picklable: it travels to Ray tasks)
         if inputs_dir is None:

@@ -38,13 +38,13 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from ist import envs
+from ist import envs, methods
 from ist.params import ALL_METHODS, level_name
 from ist.rollout import rollout
 from ist.sac import SAC, PopulationSAC, SACConfig, train_population
 
-METHODS = ALL_METHODS  # ist, pst, pss, sac (the paper's), ist_published, bias
-COMPOSING = ("ist", "pst", "ist_published", "bias")  # the methods whose policy outputs [alpha, b]
+METHODS = ALL_METHODS  # ist, pst, pss, sac (the paper's), ist_published, bias: ist.methods' records
+COMPOSING = tuple(m for m in METHODS if methods.get(m).action == "compose")  # the policy outputs [alpha, b]
 
 
 def compose(weights_and_bias: np.ndarray, skill_actions: np.ndarray) -> np.ndarray:
@@ -217,15 +217,16 @@ def load_skills(method: str, *, inputs: InputBound | None = None, skills_dir=Non
     """
     if method not in METHODS:
         raise ValueError(f"transfer.methods: unknown method {method!r}; allowed: {', '.join(METHODS)}")
-    if method == "sac":
+    record = methods.get(method)
+    if record.skills is None:
         return None
-    if method == "bias":
+    if record.skills == "zero":
         return zero_skills(bias_skills)
     if inputs is None:
         raise ValueError(f"{method}: the skills need an InputBound (ist.transfer.source_state_bound)")
-    if method == "ist":
+    if record.skills == "independent":
         return independent_skills(skills_dir, inputs, device)
-    if method == "ist_published":
+    if record.skills == "published":
         return published_skills(inputs)
     return primitive_skills(diayn_dir, inputs, device)
 
@@ -315,12 +316,13 @@ def make_method_env(method: str, family: str, geometry: dict, max_steps: int, *,
     if method not in METHODS:
         raise ValueError(f"transfer.methods: unknown method {method!r}; allowed: {', '.join(METHODS)}")
     env = envs.make(family, max_steps=max_steps, **geometry, **make_kw)
-    if method == "sac":
+    action = methods.get(method).action
+    if action == "raw":
         return env
     if skills is None:
         skills = load_skills(method, inputs=inputs, skills_dir=skills_dir, diayn_dir=diayn_dir, device=device,
                              bias_skills=bias_skills)
-    return SkillActionWrapper(env, skills, "compose" if method in COMPOSING else "select", skill_obs=skill_obs)
+    return SkillActionWrapper(env, skills, action, skill_obs=skill_obs)
 
 
 def sac_config(tp: dict, device: str, compile: bool = True) -> SACConfig:

@@ -12,6 +12,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from ist.io import atomic_path  # noqa: E402
+from ist.methods import colour  # noqa: E402
 from ist.report import FAMILY_LABELS, METHOD_LABELS, smooth  # noqa: E402
 from ist.study.load import Run  # noqa: E402
 from ist.study.plan import Level, format_alpha  # noqa: E402
@@ -33,7 +34,7 @@ def _band_panels(series: Mapping[str, Mapping[str, list[np.ndarray]]], levels: S
     """
     fig, axes = plt.subplots(1, len(levels), figsize=(4.6 * len(levels), 3.4), squeeze=False)
     handles: dict[str, Any] = {}
-    colors = {m: f"C{i}" for i, m in enumerate(sorted(series, key=_method_key))}
+    colors = {m: colour(m) for m in series}  # a method's own colour, whatever else is drawn (ist.methods)
     for ax, lv in zip(axes[0], levels, strict=True):
         n_seeds = []
         for method in sorted(series, key=_method_key):
