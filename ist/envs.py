@@ -82,12 +82,13 @@ Observation of the target envs (float64, 21 floats): the 17 of HalfCheetah-v5
 from __future__ import annotations
 
 import math
-import numbers
 import xml.etree.ElementTree as ET
 from typing import Any
 
 from ist import source  # first: it sets up MUJOCO_GL before mujoco is imported
 from ist.source import SOURCE_OBS_DIM
+from ist.geometry import (BOUNDS, CHOICES, DEFAULT_GEOMETRY, ENV_NAMES, HCA_LAYOUTS,  # noqa: E402,F401
+                          HURDLE_THICKNESS, SLAB_MIN_SLOPE, hurdle_x, validate_geometry)
 
 import gymnasium  # noqa: E402
 import mujoco  # noqa: E402
@@ -109,34 +110,17 @@ TASK_OBS_DIM = len(TASK_FEATURES)
 TARGET_OBS_DIM = SOURCE_OBS_DIM + TASK_OBS_DIM
 TORSO_START_Z = 0.7  # the torso's initial height in the cheetah model (qpos[1] = z - 0.7)
 SKILL_OBS = ("terrain", "world")  # what the skills see of the torso height: see skill_observation
-ENV_NAMES = ("hc", "hch", "hca", "hcu")
 ENV_IDS = {
     "hc": "HalfCheetah-v5",
     "hch": "ist/HalfCheetahHurdle-v0",
     "hca": "ist/HalfCheetahAscending-v0",
     "hcu": "ist/HalfCheetahUpstairs-v0",
 }
-DEFAULT_GEOMETRY: dict[str, dict[str, float]] = {
-    "hc": {},
-    "hch": {"d": 2.2, "h": 0.3},
-    "hca": {"u": 8.0},
-    "hcu": {"h": 0.25},
-}
-# (low, high, low_open, high_open, unit) of each geometry parameter
-_BOUNDS: dict[str, dict[str, tuple[float, float, bool, bool, str]]] = {
-    "hch": {"d": (2.2, 20.0, False, False, "m"), "h": (0.0, 1.0, True, False, "m")},
-    "hca": {"u": (0.0, 45.0, True, True, "degrees")},
-    "hcu": {"h": (0.0, 0.6, True, False, "m")},
-}
-# geometry keywords that take one of a few names: the first is the default, which the normalised geometry omits
-HCA_LAYOUTS = ("ramp", "slab")
-_CHOICES: dict[str, dict[str, tuple[str, ...]]] = {"hca": {"layout": HCA_LAYOUTS}}
 _MAKE_KEYWORDS = ("max_steps", "render_mode", "width", "height")
 DEFAULT_MAX_STEPS = 500  # the target envs' registered episode cap (the authors' code; PSS used 1000)
 
 PITCH_RANGE = (-2.85, 3.0)
 SUCCESS_BONUS = {"hch": 500.0, "hca": 1500.0, "hcu": 1500.0}
-HURDLE_THICKNESS = 0.2
 RAMP_FOOT_X = 5.0
 RAMP_TOP_HEIGHT = 2.0  # the ramp rises this high, then a platform: well above the success line at every slope
 HCA_SUCCESS_RISE = 1.0  # success: torso this far above its start height (the authors' qpos[1] > 1)
@@ -147,7 +131,6 @@ PLATFORM_LENGTH = 20.0
 # the box under its far end (centre x, half length, height; it stands on the floor)
 SLAB_CENTRE_X, SLAB_HALF_LENGTH, SLAB_HALF_THICKNESS = 8.0, 7.0, 1.0
 SLAB_BOX_X, SLAB_BOX_HALF_LENGTH, SLAB_BOX_HEIGHT = 15.0, 3.0, 1.0
-SLAB_MIN_SLOPE = 8.0  # degrees: below it the slab's near upper edge stands more than 1.6 cm above the floor
 STEP_DEPTH = 2.0
 STEPS_START_X = 1.0
 HCU_SUCCESS_X = 6.0
@@ -157,64 +140,6 @@ _FINISH_RGBA = "0.9 0.15 0.15 0.35"
 
 
 # --------------------------------------------------------------------------- geometry
-def _fmt_interval(lo: float, hi: float, lo_open: bool, hi_open: bool) -> str:
-    return f"{'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
-
-
-def validate_geometry(name: str, **geometry: Any) -> dict[str, Any]:
-    """Check an env's geometry without building it; return it normalised (floats, defaults filled).
-
-    A keyword of names (``hca``'s ``layout``) is kept only when it is not its default, so the
-    default's geometry is what it was before the keyword existed (``{"u": 8.0}``).
-
-    Raises:
-        ValueError: unknown env name, unknown keyword, a value that is not a number (a string
-            such as ``'0.3'`` and a bool are not) or one out of range, a layout not in
-            ``HCA_LAYOUTS``; the message names the parameter and its allowed values, e.g.
-            ``hch: h must be in (0, 1] m, got -0.1``.
-    """
-    if name not in ENV_NAMES:
-        raise ValueError(f"env name must be one of {list(ENV_NAMES)}, got {name!r}")
-    bounds = _BOUNDS.get(name, {})
-    choices = _CHOICES.get(name, {})
-    unknown = sorted(set(geometry) - set(bounds) - set(choices))
-    if unknown:
-        allowed = sorted(set(bounds) | set(choices)) if bounds else "none"
-        raise ValueError(f"{name}: unknown geometry keyword(s) {unknown}; allowed: {allowed}")
-    picked: dict[str, str] = {}
-    for key, names in choices.items():
-        raw = geometry.get(key, names[0])
-        if not isinstance(raw, str) or raw not in names:
-            raise ValueError(f"{name}: {key} must be one of {', '.join(names)}, got {raw!r}")
-        picked[key] = raw
-    out: dict[str, Any] = {}
-    for key, (lo, hi, lo_open, hi_open, unit) in bounds.items():
-        raw = geometry.get(key, DEFAULT_GEOMETRY[name][key])
-        interval = _fmt_interval(lo, hi, lo_open, hi_open)
-        # a number, not text that looks like one ('0.3' from a quoted YAML value) nor a bool
-        if isinstance(raw, (bool, np.bool_)) or not isinstance(raw, numbers.Real):
-            raise ValueError(f"{name}: {key} must be a number in {interval} {unit}, got {raw!r}")
-        val = float(raw)
-        ok = math.isfinite(val) and (val > lo if lo_open else val >= lo) and (val < hi if hi_open else val <= hi)
-        if not ok:
-            raise ValueError(f"{name}: {key} must be in {interval} {unit}, got {raw!r}")
-        out[key] = val
-    if picked.get("layout") == "slab" and not SLAB_MIN_SLOPE <= out["u"] < _BOUNDS["hca"]["u"][1]:
-        raise ValueError(f"{name}: u must be in [{SLAB_MIN_SLOPE:g}, {_BOUNDS['hca']['u'][1]:g}) degrees with layout "
-                         f"slab (below {SLAB_MIN_SLOPE:g} the slab's near end stands above the floor), got {out['u']!r}")
-    out.update({k: v for k, v in picked.items() if v != choices[k][0]})
-    if name == "hch":
-        far_face = hurdle_x(out["d"]) + HURDLE_THICKNESS / 2
-        if out["d"] <= far_face:  # cannot happen with the rule and d >= 2.2; kept as the contract
-            raise ValueError(f"hch: d must lie past the hurdle's far face x = {far_face:g} m, got {out['d']!r}")
-    return out
-
-
-def hurdle_x(d: float) -> float:
-    """Centre x of the HCH hurdle for finish line ``d``: 1.0 + 0.5 (d - 2.2) (authors: 1.0 at 2.2, 1.5 at 3.2)."""
-    return 1.0 + 0.5 * (d - 2.2)
-
-
 def ramp_top_x(u: float) -> float:
     """x where HCA's ramp of slope ``u`` degrees meets the platform at ``RAMP_TOP_HEIGHT`` (2 m)."""
     return RAMP_FOOT_X + RAMP_TOP_HEIGHT / math.tan(math.radians(u))
@@ -556,7 +481,7 @@ def make(name: str, **kwargs: Any) -> gymnasium.Env:
     """
     if name not in ENV_NAMES:
         raise ValueError(f"env name must be one of {list(ENV_NAMES)}, got {name!r}")
-    allowed = set(_BOUNDS.get(name, {})) | set(_CHOICES.get(name, {})) | set(_MAKE_KEYWORDS)
+    allowed = set(BOUNDS.get(name, {})) | set(CHOICES.get(name, {})) | set(_MAKE_KEYWORDS)
     unknown = sorted(set(kwargs) - allowed)
     if unknown:
         raise ValueError(f"{name}: unknown keyword(s) {unknown}; allowed: {sorted(allowed)}")
