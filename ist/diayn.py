@@ -261,24 +261,11 @@ def skill_metrics(ev: dict[str, Any], ev_sampled: dict[str, Any]) -> dict[str, f
     return metrics
 
 
-def skill_spectra(agent: SAC, n_skills: int, seed: int, L: int = 2, K: int = 20) -> dict[str, list[float]]:
-    """PCA shares of the skills' actions on their own key states (Eq. 3-4, as pca_fastica computes them).
-
-    ``pca_shares`` on the K-sample actions, ``pca_mean_shares`` on the per-state means; L trajectories
-    of :data:`EVAL_STEPS` states a skill (smaller L and K than the pipeline's collection: a quick look).
-    """
-    from ist import collect, ica
-
-    policy = skill_policy(agent, n_skills)
-    states, _ = collect.collect_states(lambda: make_source_env(EVAL_STEPS), policy, n_skills, L, EVAL_STEPS,
-                                       seed=seed, sampling="skills")
-    sp = ica.action_spectra(collect.collect_actions(states, policy, n_skills, K))
-    return {"pca_shares": [float(x) for x in sp["samples"]["shares"]],
-            "pca_mean_shares": [float(x) for x in sp["means"]["shares"]]}
-
-
 def milestone_row(agent: "DIAYNAgent", steps: int, n_skills: int, episodes: int, seed: int) -> dict[str, float]:
-    """What a pretraining milestone records: accuracy, each skill's velocity and distance, the PCA shares."""
+    """What a pretraining milestone records: accuracy, how many skills move, each skill's velocity and distance.
+
+    Only what the skills do: the spectrum of their actions is the pca_fastica stage's (ist.ica), so that no change
+    to the decomposition retrains the skills."""
     ev = evaluate_skills(lambda: make_source_env(EVAL_STEPS), agent, agent.disc, n_skills, episodes, seed=seed)
     row: dict[str, float] = {"steps": steps, "disc_accuracy": ev["accuracy"],
                              "moving_skills": sum(abs(r["velocity"]) >= MOVING for r in ev["per_skill"])}
@@ -286,10 +273,6 @@ def milestone_row(agent: "DIAYNAgent", steps: int, n_skills: int, episodes: int,
         row[f"skill{r['skill']}_velocity"] = r["velocity"]
     for r in ev["per_skill"]:
         row[f"skill{r['skill']}_distance"] = r["distance"]
-    sp = skill_spectra(agent, n_skills, seed)
-    for key in ("pca_shares", "pca_mean_shares"):
-        for i, x in enumerate(sp[key], 1):
-            row[f"{key[:-1]}_{i}"] = x
     return row
 
 
@@ -378,16 +361,3 @@ def load_discriminator(path, device: str = "cpu") -> Discriminator:
     disc = Discriminator(**d["config"])
     disc.load_state_dict(d["state"])
     return disc.to(device)
-
-
-def render_skill_gifs(agent: SAC, pre: dict, out_dir, steps: int = 150, every: int = 2) -> list:
-    """One offscreen-rendered GIF per skill (deterministic actions), into ``out_dir/skill_<z>.gif``."""
-    steps = min(steps, pre["episode_steps"])
-    from ist.render import render_frames, save_gif
-
-    paths = []
-    for z in range(pre["n_skills"]):
-        env = SkillEnv(make_source(steps, render_mode="rgb_array", width=320, height=240), pre["n_skills"], skill=z)
-        frames = render_frames(env, policy=lambda o: agent.act(o, deterministic=True), steps=steps, every=every)
-        paths.append(save_gif(frames, out_dir / f"skill_{z}.gif", fps=int(20 / every)))
-    return paths

@@ -251,3 +251,18 @@ def env_gallery(levels: Mapping[str, Sequence[Mapping[str, float]]], path: str |
         return atomic_path(path, lambda tmp: fig.savefig(tmp, format="png", dpi=dpi), ".png")
     finally:
         plt.close(fig)
+
+
+def render_skill_gifs(agent, pre: dict, out_dir: str | os.PathLike, steps: int = 150, every: int = 2) -> list[Path]:
+    """One offscreen-rendered GIF per DIAYN skill (deterministic actions) of ``agent``, into
+    ``out_dir/skill_<z>.gif``; ``pre``: the ``pretrain`` params (``n_skills``, ``episode_steps``)."""
+    from ist.diayn import SkillEnv
+    from ist.source import make_source
+
+    steps = min(steps, pre["episode_steps"])
+    paths = []
+    for z in range(pre["n_skills"]):
+        env = SkillEnv(make_source(steps, render_mode="rgb_array", width=320, height=240), pre["n_skills"], skill=z)
+        frames = render_frames(env, policy=lambda o: agent.act(o, deterministic=True), steps=steps, every=every)
+        paths.append(save_gif(frames, Path(out_dir) / f"skill_{z}.gif", fps=int(20 / every)))
+    return paths

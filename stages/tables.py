@@ -50,6 +50,8 @@ def main() -> None:
 
 def draw_skills(pre: dict) -> None:
     """The DIAYN skills: torso x and height of each (deterministic), velocity against pretraining steps, GIFs."""
+    from ist.render import render_skill_gifs
+
     agent, n = diayn.load_skills(pipeline.require("data/diayn", "pretrain_diayn"), device="cpu")
     traces = []
     for z in range(n):
@@ -61,7 +63,7 @@ def draw_skills(pre: dict) -> None:
     report.plot_skill_length(read_tsv("reports/diayn_length.tsv"), n, "reports/figures/diayn_length.png")
     with pipeline.output_dir("reports/figures/skills") as gifs:
         if pre["gifs"]:
-            diayn.render_skill_gifs(agent, pre, gifs)
+            render_skill_gifs(agent, pre, gifs)
 
 
 def draw(params: dict, runs: list, levels: list[tuple], labels: dict, fig: Path, plots: Path) -> None:
