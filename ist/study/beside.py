@@ -84,7 +84,7 @@ def markdown(grid: pd.DataFrame, budget: pd.DataFrame, diffs: pd.DataFrame, firs
     """``table.md``: per family, their skills' rows (``grid``; the ``budget``'s beside the paper in level), the
     first study's (``first``, our skills), the paper's, then the differences."""
     st = params["study"]
-    mine, ours = _cells(grid), _cells(first[first["alpha"] == "auto"] if len(first) else first)
+    authors_cells, first_cells = _cells(grid), _cells(first[first["alpha"] == "auto"] if len(first) else first)
     diff_cells = {(r.method, r.versus, r.level): f"{difference_text(r.difference, r.ci_low, r.ci_high)}: "
                   f"{verdict(r.ci_low, r.ci_high, above='leads', below='trails')}"
                   for r in diffs[diffs["alpha"] == "auto"].itertuples(index=False)} if len(diffs) else {}
@@ -103,8 +103,8 @@ def markdown(grid: pd.DataFrame, budget: pd.DataFrame, diffs: pd.DataFrame, firs
 
         out += [f"| {FAMILY_LABELS.get(fam, fam)} | " + " | ".join(lv.label for lv in fam_levels) + " |",
                 "|---|" + "---|" * len(fam_levels)]
-        out += [row(LABELS.get(m, m), lambda lv, m=m: mine.get((m, lv), MISSING_CELL)) for m in methods]
-        out += [row(f"{m.upper()}, our skills (the first study)", lambda lv, m=m: ours.get((m, lv), MISSING_CELL))
+        out += [row(LABELS.get(m, m), lambda lv, m=m: authors_cells.get((m, lv), MISSING_CELL)) for m in methods]
+        out += [row(f"{m.upper()}, our skills (the first study)", lambda lv, m=m: first_cells.get((m, lv), MISSING_CELL))
                 for m in first_methods]
         out += [row(f"*{m.upper()}, paper*", lambda lv, m=m: f"*{paper_cell(m, lv)}*") for m in ("ist", "pst", "pss", "sac")]
         for b in budget.itertuples(index=False):
@@ -120,14 +120,15 @@ def markdown(grid: pd.DataFrame, budget: pd.DataFrame, diffs: pd.DataFrame, firs
     return "\n".join(out)
 
 
-#: The front page's rows: (label, where the cell comes from: "paper", "theirs" (this study) or "ours" (the first), method)
+#: The front page's rows: (label, where the cell comes from: "paper", "authors" (this study, on the authors' skills)
+#: or "first" (the first study, on our skills), method)
 FRONT_ROWS = (("*IST, paper*", "paper", "ist"), ("*PST, paper*", "paper", "pst"), ("*PSS, paper*", "paper", "pss"),
               ("*SAC, paper*", "paper", "sac"),
-              ("IST, their published skills", "theirs", "ist_published"), ("bias alone (no skills)", "theirs", "bias"),
-              ("IST, our distillation of theirs", "theirs", "ist"), ("PST, their skills", "theirs", "pst"),
-              ("PSS, their skills", "theirs", "pss"),
-              ("IST, our skills", "ours", "ist"), ("PST, our skills", "ours", "pst"), ("PSS, our skills", "ours", "pss"),
-              ("SAC, no skills", "ours", "sac"))
+              ("IST, their published skills", "authors", "ist_published"), ("bias alone (no skills)", "authors", "bias"),
+              ("IST, our distillation of theirs", "authors", "ist"), ("PST, their skills", "authors", "pst"),
+              ("PSS, their skills", "authors", "pss"),
+              ("IST, our skills", "first", "ist"), ("PST, our skills", "first", "pst"), ("PSS, our skills", "first", "pss"),
+              ("SAC, no skills", "first", "sac"))
 
 
 def front_table(grid: pd.DataFrame, budget: pd.DataFrame, first: pd.DataFrame, levels: Sequence[Level]) -> str:
@@ -137,7 +138,7 @@ def front_table(grid: pd.DataFrame, budget: pd.DataFrame, first: pd.DataFrame, l
     not in level), ``·`` where no runs are committed yet; then the budget's rows (1,000 episodes, in level).
     """
     rate = lambda df: {(r.method, r.level): f"{100 * r.success_rate:.1f}" for r in df.itertuples(index=False)}  # noqa: E731
-    src = {"theirs": rate(grid), "ours": rate(first[first["alpha"] == "auto"] if len(first) else first)}
+    src = {"authors": rate(grid), "first": rate(first[first["alpha"] == "auto"] if len(first) else first)}
     head = ["| | " + " | ".join(f"{FAMILY_LABELS.get(lv.family, lv.family)} {lv.label}" for lv in levels) + " |",
             "|---|" + "---|" * len(levels)]
     rows = []
@@ -146,7 +147,7 @@ def front_table(grid: pd.DataFrame, budget: pd.DataFrame, first: pd.DataFrame, l
                  for lv in levels]
         rows.append(f"| {label} | " + " | ".join(cells) + " |")
     for (method, episodes), cells in _budget_cells(budget).items():
-        label = next((lb for lb, where, m in FRONT_ROWS if where == "theirs" and m == method), method)
+        label = next((lb for lb, where, m in FRONT_ROWS if where == "authors" and m == method), method)
         rows.append(f"| {label}, {episodes} episodes | "
                     + " | ".join(cell_text(*cells[lv.name]) if lv.name in cells else "" for lv in levels) + " |")
     return "\n".join(head + rows) + "\n"
@@ -166,30 +167,30 @@ def _committed(st: Study, first: Study) -> tuple[pd.DataFrame, pd.DataFrame, pd.
     tab = pd.read_csv(st.reports / "table.csv", dtype={"alpha": str})
     budget_episodes = (params["study"]["budget"] or [{"episodes": float("inf")}])[0]["episodes"]
     grid, budget = tab[tab["episodes"] < budget_episodes], tab[tab["episodes"] >= budget_episodes]
-    ours = pd.read_csv(first.reports / "table.csv", dtype={"alpha": str})
-    return grid, budget, ours, study_levels(params), params
+    first_table = pd.read_csv(first.reports / "table.csv", dtype={"alpha": str})
+    return grid, budget, first_table, study_levels(params), params
 
 
 def front_from_reports(st: Study, first: Study) -> str:
     """:func:`front_table` from the committed ``table.csv`` of ``st`` and of ``first`` (what the README quotes)."""
-    grid, budget, ours, levels, _ = _committed(st, first)
-    return front_table(grid, budget, ours, levels)
+    grid, budget, first_table, levels, _ = _committed(st, first)
+    return front_table(grid, budget, first_table, levels)
 
 
 #: The README's figure, ``<reports>/figures/table1.png``: one group a method, its rows (group, label, where, method),
-#: ``where`` as in :data:`FRONT_ROWS`. The budget's rows follow the row of their method (``theirs`` before ``ours``).
+#: ``where`` as in :data:`FRONT_ROWS`. The budget's rows follow the row of their method (``authors`` before ``first``).
 FRONT_FIGURE = "table1.png"
 _PAPER = f"in the paper ({PAPER_EPISODES:,} episodes)"
 FIGURE_ROWS = (("IST", f"IST {_PAPER}", "paper", "ist"),
-               ("IST", "IST on their published skills", "theirs", "ist_published"),
-               ("IST", "IST on our distillation of their skills", "theirs", "ist"),
-               ("IST", "IST on our skills", "ours", "ist"),
+               ("IST", "IST on their published skills", "authors", "ist_published"),
+               ("IST", "IST on our distillation of their skills", "authors", "ist"),
+               ("IST", "IST on our skills", "first", "ist"),
                ("PST", f"PST {_PAPER}", "paper", "pst"),
-               ("PST", "PST on their primitive skills", "theirs", "pst"), ("PST", "PST on our skills", "ours", "pst"),
+               ("PST", "PST on their primitive skills", "authors", "pst"), ("PST", "PST on our skills", "first", "pst"),
                ("PSS", f"PSS {_PAPER}", "paper", "pss"),
-               ("PSS", "PSS on their primitive skills", "theirs", "pss"), ("PSS", "PSS on our skills", "ours", "pss"),
-               ("SAC", f"SAC {_PAPER}", "paper", "sac"), ("SAC", "SAC, no skills", "ours", "sac"),
-               ("bias", "bias alone: IST's shared action b, no skills", "theirs", "bias"))
+               ("PSS", "PSS on their primitive skills", "authors", "pss"), ("PSS", "PSS on our skills", "first", "pss"),
+               ("SAC", f"SAC {_PAPER}", "paper", "sac"), ("SAC", "SAC, no skills", "first", "sac"),
+               ("bias", "bias alone: IST's shared action b, no skills", "authors", "bias"))
 
 
 def front_rows(grid: pd.DataFrame, budget: pd.DataFrame, first: pd.DataFrame,
@@ -202,7 +203,7 @@ def front_rows(grid: pd.DataFrame, budget: pd.DataFrame, first: pd.DataFrame,
         return {(r.method, r.level): (100 * r.success_rate, 100 * r.ci_low, 100 * r.ci_high)
                 for r in df.itertuples(index=False)}
 
-    src = {"theirs": cells(grid), "ours": cells(first[first["alpha"] == "auto"] if len(first) else first)}
+    src = {"authors": cells(grid), "first": cells(first[first["alpha"] == "auto"] if len(first) else first)}
     rows: list[tuple[str, str, list]] = []
     for group, label, where, m in FIGURE_ROWS:
         if where == "paper":
@@ -224,7 +225,7 @@ def front_rows(grid: pd.DataFrame, budget: pd.DataFrame, first: pd.DataFrame,
 
 def _figure_row(method: str) -> int | None:
     """The index in :data:`FIGURE_ROWS` of a study's ``method`` (this study's row before the first's)."""
-    return next((i for where in ("theirs", "ours") for i, (_, _, w, m) in enumerate(FIGURE_ROWS)
+    return next((i for where in ("authors", "first") for i, (_, _, w, m) in enumerate(FIGURE_ROWS)
                  if w == where and m == method), None)
 
 
@@ -255,13 +256,13 @@ FRONT_BLOCKS = ("authors-figure", "authors-front")
 def front_blocks(st: Study, first: Study) -> dict[str, str]:
     """Each of :data:`FRONT_BLOCKS`' text from the committed tables of ``st`` and ``first``: the figure's image
     and caption, and :func:`front_table`."""
-    grid, budget, ours, levels, params = _committed(st, first)
+    grid, budget, first_table, levels, params = _committed(st, first)
     s = params["study"]
     figure = (f"![Table 1 three ways: the paper's, on the authors' published skills and on ours, one row a method "
               f"and its skills, one column a level]({(st.reports / 'figures' / FRONT_FIGURE).as_posix()})\n\n"
               f"*{len(s['seeds'])} seeds × {s['episodes']} episodes a cell, 95 % bootstrap intervals; the paper's "
               f"cells are at {PAPER_EPISODES:,} episodes, so compare in order, not in level{_except_budget(params)}.*\n")
-    return {"authors-figure": figure, "authors-front": front_table(grid, budget, ours, levels)}
+    return {"authors-figure": figure, "authors-front": front_table(grid, budget, first_table, levels)}
 
 
 def redraw(text: str, blocks: Mapping[str, str]) -> str:
