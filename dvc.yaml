@@ -1,4 +1,6 @@
-# The IST pipeline (paper Fig. 2-4). Each stage is one script in stages/ that lists itself in deps.
+# The IST pipeline (paper Fig. 2-4). Each stage is one script in stages/ that lists itself and every ist module it
+# runs in deps (tests/test_pipeline.py checks both ways), but for the plumbing every stage shares: ist/params.py,
+# ist/pipeline.py, ist/io.py and the geometry check the params run (ist/geometry.py); the params are tracked.
 # `dvc repro` runs it all; `dvc exp run -S transfer.env=hcu` reruns only transfer and tables.
 stages:
   pretrain_diayn:
@@ -10,10 +12,8 @@ stages:
       - ist/source.py       # the source env only: target envs (ist/envs.py) never retrain the skills
       - ist/gl.py
       - ist/rollout.py
-      - ist/collect.py
-      - ist/ica.py
-      - ist/authors.py
-      - data/authors        # pretrain.source: authors imports the authors' skills from here
+      - ist/authors.py      # pretrain.source: authors imports the authors' skills (data/authors)
+      - data/authors
     params:
       - seed
       - device
@@ -38,6 +38,7 @@ stages:
       - stages/collect_states_actions.py
       - ist/collect.py
       - ist/diayn.py
+      - ist/authors.py      # pretrain.source: authors: their skills are read through it
       - ist/sac
       - ist/source.py
       - ist/gl.py
@@ -109,13 +110,14 @@ stages:
       - ist/executor.py
       - ist/sac
       - ist/envs.py
+      - ist/geometry.py
       - ist/source.py
       - ist/gl.py
       - ist/rollout.py
-      - ist/distill.py
-      - ist/diayn.py
-      - ist/params.py
-      - ist/authors.py
+      - ist/distill.py      # ist's skills
+      - ist/diayn.py        # pst's and pss's
+      - ist/authors.py      # ist_published's (one deps list serves every method of the matrix)
+      - ist/params.py       # level names: the runs' directories
       - data/authors       # ist_published composes IcaNet.115.pt
       - data/diayn
       - data/skills
@@ -138,11 +140,24 @@ stages:
       - ist/report.py
       - ist/render.py
       - ist/envs.py
+      - ist/geometry.py
       - ist/source.py
       - ist/gl.py
-      - ist/transfer.py
+      - ist/transfer.py     # Fig. 8: the final IST policy replayed
+      - ist/distill.py
+      - ist/rollout.py
+      - ist/sac
       - ist/diayn.py
       - ist/authors.py
+      - ist/params.py
+      - ist/study/__init__.py  # the table, its interval and its metrics are the studies'
+      - ist/study/bootstrap.py
+      - ist/study/figures.py
+      - ist/study/frames.py
+      - ist/study/load.py
+      - ist/study/plan.py
+      - ist/study/studies.py
+      - ist/study/tables.py
       - data/transfer
       - data/diayn
       - data/skills

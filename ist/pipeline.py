@@ -56,9 +56,30 @@ def require(path: str | Path, stage: str) -> Path:
     return path
 
 
+#: The environment variable naming a file to which :func:`run_stage` appends, as one JSON line, the stage
+#: script that ran and every module of ``ist`` it had imported by the end (the tests check each stage's
+#: dvc.yaml deps against it).
+IMPORTS_LOG = "IST_IMPORTS_LOG"
+
+
+def ist_modules() -> list[str]:
+    """The files of the ``ist`` modules imported so far in this process, relative to the project root."""
+    import sys
+
+    root = Path(__file__).resolve().parent.parent
+    out = set()
+    for name, mod in list(sys.modules.items()):
+        f = getattr(mod, "__file__", None)
+        if (name == "ist" or name.startswith("ist.")) and f:
+            out.add(Path(f).resolve().relative_to(root).as_posix())
+    return sorted(out)
+
+
 def run_stage(main, *args):
     """Run a stage's (or a command's) ``main`` and return what it returns; a bad parameter ends it with
-    one line naming the key (exit 2)."""
+    one line naming the key (exit 2). With :data:`IMPORTS_LOG` set, the ``ist`` modules it imported are
+    appended to that file."""
+    import os
     import sys
 
     from ist.params import ParamError
@@ -68,6 +89,11 @@ def run_stage(main, *args):
     except ParamError as e:
         print(f"error: {e}", file=sys.stderr)
         sys.exit(2)
+    finally:
+        if os.environ.get(IMPORTS_LOG):
+            with open(os.environ[IMPORTS_LOG], "a") as f:
+                f.write(json.dumps({"script": Path(sys.argv[0]).as_posix(), "args": sys.argv[1:],
+                                    "modules": ist_modules()}) + "\n")
 
 
 class output_dir:

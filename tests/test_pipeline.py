@@ -23,6 +23,8 @@ import pytest
 import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
+IMPORTS_LOG = "IST_IMPORTS_LOG"  # ist.pipeline.IMPORTS_LOG (not imported: this module imports no ist code)
+IMPORTS_FILE = Path(os.environ.get("TMPDIR", "/tmp")) / f"ist-imports-{os.getpid()}.jsonl"
 
 TINY = {
     "compile": False,  # eager SAC: compiling costs more than these few hundred updates
@@ -41,6 +43,7 @@ def _env() -> dict:
     env = dict(os.environ, DVC_NO_ANALYTICS="1", GIT_AUTHOR_NAME="t", GIT_AUTHOR_EMAIL="t@t",
                GIT_COMMITTER_NAME="t", GIT_COMMITTER_EMAIL="t@t")
     env["PATH"] = str(Path(sys.executable).parent) + os.pathsep + env.get("PATH", "")
+    env[IMPORTS_LOG] = str(IMPORTS_FILE)  # every stage that runs notes the ist modules it imported
     return env
 
 
@@ -124,6 +127,72 @@ def test_repro_fills_table_then_exp_run_changes_metrics(repo: Path):
     changed = json.loads(diff)["reports/metrics.json"]
     assert any(k.startswith("ist.hcu_h0.25") for k in changed), changed.keys()
     assert any(k.startswith("sac.hch_d2.2_h0.3") for k in changed)  # gone in the new run: shown as changed
+
+
+def _code_deps(stage: dict) -> set[str]:
+    """A dvc.yaml stage's deps below ist/, a directory expanded to its modules."""
+    out = set()
+    for d in stage["deps"]:
+        if d.startswith("ist/"):
+            path = ROOT / d
+            out |= {p.relative_to(ROOT).as_posix() for p in path.rglob("*.py") if p.name != "__main__.py"} \
+                if path.is_dir() else {d}
+    return out
+
+
+#: What every stage runs to read its params and write its outputs; the params values are tracked in dvc.yaml.
+PLUMBING = {"ist/__init__.py", "ist/params.py", "ist/pipeline.py", "ist/io.py"}
+
+
+def _static_closure(script: Path, skip: frozenset[str] = frozenset()) -> set[str]:
+    """Every ist module a script could import, following module- and function-level imports alike (not
+    through the modules in ``skip``)."""
+    import ast
+
+    def imports(path: Path) -> set[str]:
+        out = set()
+        for n in ast.walk(ast.parse(path.read_text())):
+            if isinstance(n, ast.Import):
+                out |= {a.name for a in n.names}
+            elif isinstance(n, ast.ImportFrom) and n.module and n.level == 0:
+                out |= {n.module} | {f"{n.module}.{a.name}" for a in n.names}
+        return {m for m in out if m == "ist" or m.startswith("ist.")}
+
+    seen: set[str] = set()
+    todo = list(imports(script))
+    while todo:
+        parts = todo.pop().split(".")
+        parents = [ROOT.joinpath(*parts[:i], "__init__.py") for i in range(2, len(parts))]  # run on import too
+        for cand in (ROOT.joinpath(*parts).with_suffix(".py"), ROOT.joinpath(*parts, "__init__.py"), *parents):
+            rel = cand.relative_to(ROOT).as_posix()
+            if cand.exists() and rel not in seen:
+                seen.add(rel)
+                if rel not in skip:
+                    todo += list(imports(cand))
+    return seen
+
+
+def test_each_stage_lists_the_code_it_runs_and_no_other(repo: Path):
+    """Runs after the repro above. Every ist module a stage imported while it ran is in its deps, but for the
+    plumbing (:data:`PLUMBING`) and what only the params check imports (the geometry check of ist.envs, when the
+    stage itself never reaches ist.envs); and every module its deps name is one its script can import at all."""
+    stages = yaml.safe_load((ROOT / "dvc.yaml").read_text())["stages"]
+    by_script = {st["cmd"].split()[1]: (name, st) for name, st in stages.items()}
+    checked = set(json.loads(_run([sys.executable, "-c", "import json; from ist.params import load; "
+                                   "from ist.pipeline import ist_modules; load(); print(json.dumps(ist_modules()))"],
+                                  repo).stdout)) - PLUMBING
+    assert "ist/envs.py" in checked  # the geometry check: a stage that builds no target env need not list it
+    ran = [json.loads(line) for line in IMPORTS_FILE.read_text().splitlines()]
+    assert {r["script"] for r in ran} >= set(by_script), "a stage did not run in the repro"
+    for r in ran:
+        name, stage = by_script[r["script"]]
+        own = _static_closure(ROOT / r["script"], skip=frozenset({"ist/params.py"}))
+        exempt = PLUMBING | (checked - own)
+        missing = set(r["modules"]) - exempt - _code_deps(stage)
+        assert not missing, f"{name} imported {sorted(missing)} but dvc.yaml does not list them"
+    for script, (name, stage) in by_script.items():
+        extra = _code_deps(stage) - _static_closure(ROOT / script)
+        assert not extra, f"{name} lists {sorted(extra)}, which {script} never imports"
 
 
 def test_bad_param_fails_fast_naming_the_key_and_keeps_outputs(repo: Path, tmp_path: Path):
