@@ -28,6 +28,7 @@ from typing import Any, Mapping, Sequence
 import pandas as pd
 
 from ist.io import write_text
+from ist.markdown import markdown_table
 from ist.params import FAMILIES, ParamError
 from ist.report import FAMILY_LABELS
 from ist.study.load import Run, load_runs
@@ -117,7 +118,22 @@ def markdown(grid: pd.DataFrame, budget: pd.DataFrame, diffs: pd.DataFrame, firs
                     label = f"{ref} − {m}"
                     out.append(row(label, lambda lv, ref=ref, m=m: diff_cells.get((ref, m, lv), MISSING_CELL)))
         out.append("")
+    if st.get("slab"):
+        out += [slab_markdown(authors_cells, levels, st["slab"]), ""]
     return "\n".join(out)
+
+
+def slab_markdown(cells: Mapping[tuple[str, str], str], levels: Sequence[Level], slab: Mapping[str, Any]) -> str:
+    """The ramp as the authors built it (``study.slab``): each of its methods on each named HCA level, today's ramp
+    (the foot at x = 5 at every slope) beside the authors' slab rotated to the slope, same seeds and episodes."""
+    named = [lv for lv in levels if lv.name in slab["levels"]]
+    header = ["HCA", *[f"{lv.label} {layout}" for lv in named for layout in ("ramp", "slab")]]
+    rows = [[LABELS.get(m, m), *[cells.get((m, name), MISSING_CELL) for lv in named
+                                 for name in (lv.name, f"{lv.name}_slab")]] for m in slab["methods"]]
+    return ("The ramp as the authors built it (`study.slab`, `envs.hca.layout: slab`): their 14 m slab rotated to the "
+            "slope, whose face leaves the floor at x ≈ 0.93 (8°) and 3.80 (13.76°) and is 1.13 m high (where a standing "
+            "torso succeeds) at x ≈ 8.9 and 8.4, beside today's ramp, whose foot is at x = 5 at every slope (1.13 m at "
+            "x ≈ 13.1 and 9.6). Same seeds, episodes and success rule.\n\n" + markdown_table(header, rows))
 
 
 #: The front page's rows: (label, where the cell comes from: "paper", "authors" (this study, on the authors' skills)
