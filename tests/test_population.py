@@ -14,6 +14,7 @@ import torch
 
 from ist.io import load_torch
 from ist.sac import SAC, Adam, PopulationSAC, SACConfig, train, train_population
+from ist.sac.population import slot_count
 
 DEVICES = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
 
@@ -269,3 +270,112 @@ def test_compiled_update_of_fewer_members_rounds_within_a_bound():
             assert 0.0 < diff < 1e-6, diff  # not 0: the bound is really needed
         else:
             assert diff == 0.0, diff
+
+
+def test_slot_count_takes_few_sizes_and_under_twice_the_work():
+    assert [slot_count(9, n) for n in range(9, 0, -1)] == [9, 9, 9, 9, 9, 4, 4, 2, 1]
+    assert [slot_count(8, n) for n in range(8, 0, -1)] == [8, 8, 8, 8, 4, 4, 2, 1]
+    for m in range(1, 70):
+        sizes = [slot_count(m, n) for n in range(1, m + 1)]
+        assert sizes[-1] == m  # a full population is never padded
+        assert all(n <= s <= m and (s < 2 * n or s == n) for n, s in enumerate(sizes, start=1))
+        assert len(set(sizes)) == (1 if m == 1 else 2 + int(np.ceil(np.log2(m // 2))))  # 9 members: 4
+    with pytest.raises(ValueError, match="active must be in 1..9, got 0"):
+        slot_count(9, 0)
+
+
+def _one_by_one_run(pad: bool):
+    """5 members whose runs finish one by one (5 -> 4 -> 3 -> 2 -> 1 live); the slot counts of every step."""
+    cfg = SACConfig(hidden_sizes=(32, 32), batch_size=32, learning_starts=50, buffer_size=1_000, compile=False,
+                    device="cpu")
+    pop = PopulationSAC(3, 1, cfg, seeds=[3, 5, 7, 9, 11], pad=pad)
+    envs = [gym.make("Pendulum-v1", max_episode_steps=60) for _ in range(5)]
+    stops = [lambda e, k=k: len(e) >= k + 1 for k in range(4)] + [None]  # member k ends after k + 1 episodes
+    seen = []
+    res = train_population(envs, pop, 360, stop=stops, before_step=lambda live: seen.append((len(live), len(pop.slots))))
+    return pop, res, seen
+
+
+def test_padded_population_trains_every_member_exactly_as_unpadded():
+    """Byte for byte (eager): padding slots with finished members changes no live member's episodes or state."""
+    a, ra, seen_a = _one_by_one_run(pad=True)
+    b, rb, seen_b = _one_by_one_run(pad=False)
+    assert sorted(set(seen_a), reverse=True) == [(5, 5), (4, 5), (3, 5), (2, 2), (1, 1)]  # really padded
+    assert sorted(set(seen_b), reverse=True) == [(n, n) for n in range(5, 0, -1)]
+    assert [len(r.episodes) for r in ra] == [1, 2, 3, 4, 6]
+    for i in range(5):
+        assert ra[i].episodes == rb[i].episodes and ra[i].updates == rb[i].updates  # returns as floats, exactly
+        ma, mb = a.member_state_dict(i), b.member_state_dict(i)
+        for key in ("actor", "qf", "qf_target"):
+            for name in ma[key]:
+                assert torch.equal(ma[key][name], mb[key][name]), (i, key, name)
+        for key in ("actor_opt", "q_opt", "alpha_opt"):
+            for x, y in zip(ma[key]["exp_avg"] + ma[key]["exp_avg_sq"] + [ma[key]["steps"]],
+                            mb[key]["exp_avg"] + mb[key]["exp_avg_sq"] + [mb[key]["steps"]], strict=True):
+                assert torch.equal(x, y), (i, key)
+        assert torch.equal(ma["log_alpha"], mb["log_alpha"]) and torch.equal(ma["generator"], mb["generator"])
+        assert ma["np_rng"] == mb["np_rng"]
+    assert a.active == a.slots == [0, 1, 2, 3, 4]  # handed back whole
+
+
+def test_padded_population_acts_and_learns_only_its_active_members():
+    cfg = SACConfig(hidden_sizes=(16, 16), batch_size=8, buffer_size=100, compile=False, device="cpu")
+    pop = PopulationSAC(5, 2, cfg, seeds=[0, 1, 2, 3, 4], pad=True)
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        for i in range(5):
+            pop.store(i, rng.normal(size=5), rng.uniform(-1, 1, 2), rng.normal(), rng.normal(size=5), False)
+    pop.set_active([1, 3, 4])  # 3 of 5: all 5 slots kept, 0 and 2 are padding
+    assert pop.active == [1, 3, 4] and pop.slots == [0, 1, 2, 3, 4]
+    before = [pop.member_state_dict(i) for i in (0, 2)]
+    pop.update()
+    assert pop.member_updates == [0, 1, 0, 1, 1]
+    for i, d in zip((0, 2), before, strict=True):  # padding: computed, never applied
+        after = pop.member_state_dict(i)
+        assert all(torch.equal(after["actor"][n], d["actor"][n]) for n in d["actor"])
+        assert torch.equal(after["generator"], d["generator"])  # and no random number drawn
+    acts = pop.act(np.ones((5, 5), dtype=np.float32))
+    assert np.all(acts[[0, 2]] == 0) and np.all(acts[[1, 3, 4]] != 0)
+    with pytest.raises(ValueError, match="member 2 is set aside"):
+        pop.update(members=[2])
+    pop.set_active([3])  # 1 of 5: one slot
+    assert pop.slots == [3] and pop.actor.weights[0].shape[0] == 1
+    pop.set_active([0, 4])  # 2 of 5: member 0 comes back from where it was set aside
+    assert pop.slots == [0, 4]
+    assert all(torch.equal(pop.member_state_dict(0)["actor"][n], before[0]["actor"][n]) for n in before[0]["actor"])
+
+
+def test_padded_population_compiles_its_update_once_per_slot_count():
+    """9 members finishing one by one: 4 compiles (9, 4, 2, 1 slots) padded, one per member count unpadded.
+
+    The graphs are counted at dynamo's backend (eager, to keep the test short); which shapes
+    recompile is dynamo's guard decision, the same with inductor (benchmarks/population_tail.py
+    counts inductor's).
+    """
+    def compiles(pad: bool, counts: range) -> tuple[int, list[int]]:
+        torch._dynamo.reset()  # dynamo's cache and recompile limit are per function, shared by every test
+        graphs = []
+
+        def backend(gm, example_inputs):
+            graphs.append(1)
+            return gm.forward
+
+        cfg = SACConfig(hidden_sizes=(8,), batch_size=4, buffer_size=50, compile=True, device="cpu")
+        pop = PopulationSAC(3, 1, cfg, seeds=list(range(9)), pad=pad)
+        pop._update_fn = torch.compile(pop._update_step, backend=backend)
+        rng = np.random.default_rng(0)
+        for _ in range(10):
+            pop.store_many(range(9), rng.normal(size=(9, 3)), rng.uniform(-1, 1, (9, 1)), rng.normal(size=9),
+                           rng.normal(size=(9, 3)), np.zeros(9))
+        slots = []
+        for n in counts:
+            pop.set_active(range(9 - n, 9))  # member 0 finishes first, then 1, ...
+            pop.learn(pop.active)
+            pop.learn(pop.active)
+            slots.append(len(pop.slots))
+        return len(graphs), slots
+
+    padded, slots = compiles(True, range(9, 0, -1))
+    assert slots == [9, 9, 9, 9, 9, 4, 4, 2, 1] and padded == 4
+    unpadded, slots = compiles(False, range(9, 4, -1))  # 9 to 5 live already take 5
+    assert slots == [9, 8, 7, 6, 5] and unpadded == 5

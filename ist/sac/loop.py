@@ -105,9 +105,10 @@ def train_population(envs: Sequence[gym.Env], agent: PopulationSAC, total_steps:
     checkpoint holds, for each member, a snapshot taken at that member's own first episode end
     after every ``checkpoint_every`` of its steps, so members whose episodes end at different
     steps resume exactly too. A member that finished is set aside (``agent.set_active``), so the
-    update computes only the members still running. ``relabel`` sees the stacked (active, B, ·)
-    batch. ``before_step(live)``, if given, is called with the live members' indices just before
-    their envs step (the transfer methods evaluate all members' skills there in one batched forward).
+    update computes only the members still running (compiled, padded with finished ones up to one of
+    a few slot counts: ``PopulationSAC``). ``relabel`` sees the stacked (slots, B, ·) batch.
+    ``before_step(live)``, if given, is called with the live members' indices just before their
+    envs step (the transfer methods evaluate all members' skills there in one batched forward).
     """
     if len(envs) != agent.members:
         raise ValueError(f"train_population: {len(envs)} envs for a population of {agent.members} members")

@@ -15,6 +15,18 @@ from ist.sac.nets import StackedActor, TwinQ
 from ist.sac.optim import Adam
 
 
+def slot_count(members: int, active: int) -> int:
+    """The slots a padded population of ``members`` computes for ``active`` members: few sizes, under 2x the work.
+
+    All ``members`` while more than half are active (a full population is never padded), below that
+    the power of two at or above ``active``: 9 members take 9, 4, 2 or 1 slots, so a population whose
+    members finish one by one compiles its update ``2 + ceil(log2(members // 2))`` times (2 or more members).
+    """
+    if not 1 <= active <= members:
+        raise ValueError(f"slot_count: active must be in 1..{members}, got {active}")
+    return members if 2 * active > members else 1 << (active - 1).bit_length()
+
+
 class PopulationSAC(SAC):
     """M independent SAC learners advanced together: stacked weights, one batched, compiled update.
 
@@ -29,17 +41,25 @@ class PopulationSAC(SAC):
     one batched product for all members and ``torch.compile`` fuses the rest. A member can be
     left out of a step (``learn(members)``): it is computed but not applied.
 
-    A member that will not step again (its run is done) costs nothing once it is set aside with
-    :meth:`set_active`: the stacked tensors then hold only the active members (slot ``s`` holds
-    member ``self._held[s]``), so the update's products shrink with them, and the others' networks
-    and optimizer state wait, unchanged, until they are active again. Replay buffers, generators and
-    counters stay per member and are never moved. Every public method takes the population's member
-    indices, whatever the slots are; a member's arithmetic is its own at any number of active members
+    A member that will not step again (its run is done) is set aside with :meth:`set_active`: the
+    stacked tensors then hold the active members (slot ``s`` holds member ``self._held[s]``), so the
+    update's products shrink with them, and the others' networks and optimizer state wait,
+    unchanged, until they are active again. Replay buffers, generators and counters stay per member
+    and are never moved. Every public method takes the population's member indices, whatever the
+    slots are; a member's arithmetic is its own at any number of active members
     (``tests/test_population.py`` checks it byte for byte).
+
+    ``torch.compile`` compiles the update once per number of slots, so with ``pad`` (default: when
+    compiled) the slots come in a few sizes only, :func:`slot_count`'s (9 members: 9, 4, 2, 1): the
+    slots beyond the active members hold set-aside members as padding, computed but never applied,
+    like a member left out of a step. Padding draws no random numbers (its batch rows are its
+    transition 0, its noise 0), and no reduction crosses members (a population's losses are sums of
+    its members' losses), so an active member steps exactly as without padding (byte for byte in eager
+    mode, ``tests/test_population.py``; compiled, the kernels of another slot count may round differently).
     """
 
     def __init__(self, obs_dim: int, act_dim: int, config: SACConfig | None = None,
-                 seeds: Sequence[int] = (0,)) -> None:
+                 seeds: Sequence[int] = (0,), pad: bool | None = None) -> None:
         config = SACConfig() if config is None else config
         seeds = [int(s) for s in seeds]
         if len(seeds) < 1:
@@ -62,6 +82,8 @@ class PopulationSAC(SAC):
         self._member_updates = [0] * self.members
         self.num_updates = 0  # population steps (each advances the members it lists)
         self._held = list(range(self.members))  # slot s of every stacked tensor holds member _held[s]
+        self._live = list(self._held)  # the active members: _held less the padding
+        self.pad = bool(config.compile) if pad is None else bool(pad)
         self._slot = {i: i for i in self._held}
         self._parked: dict[int, dict[str, Any]] = {}  # set-aside members' networks and optimizer state
         self._all = torch.ones(self.members, dtype=torch.bool, device=self.device)
@@ -82,12 +104,13 @@ class PopulationSAC(SAC):
         mean, log_std = self.actor(o)
         u = mean.clone()
         if not deterministic:
-            for i in held if members is None else members:
+            for i in self._live if members is None else members:
                 s = self._slot_of(i)
                 noise = torch.randn(mean.shape[1:], generator=self.generators[i], device=self.device)
                 u[s] = mean[s] + log_std[s].exp() * noise
         out = np.zeros((self.members, self.act_dim), dtype=np.float32)
-        out[held] = torch.tanh(u)[:, 0].cpu().numpy()
+        live = [self._slot[i] for i in self._live]
+        out[self._live] = torch.tanh(u)[live, 0].cpu().numpy()
         return out
 
     def policy_actions(self, obs: np.ndarray, members: Sequence[int]) -> np.ndarray:
@@ -119,8 +142,8 @@ class PopulationSAC(SAC):
     # -- learning
 
     def sample_batch(self, members: Sequence[int] | None = None) -> Batch:
-        """An (active members, B, ·) batch: each listed member's from its buffer and generator, slot 0 for the rest."""
-        members = self._held if members is None else members
+        """A (slots, B, ·) batch: each listed member's from its buffer and generator, transition 0 for the other slots."""
+        members = self._live if members is None else members
         B = self.config.batch_size
         idx = torch.zeros(len(self._held), B, dtype=torch.long, device=self.device)
         for i in members:  # the draw ReplayBuffer.sample makes, from the member's own generator
@@ -136,8 +159,8 @@ class PopulationSAC(SAC):
         self.update(relabel(batch) if relabel is not None else batch, members)
 
     def update(self, batch: Batch | None = None, members: Sequence[int] | None = None) -> dict[str, torch.Tensor]:
-        """One step of the listed members (default: the active ones), on ``batch`` (active, B, ·) or fresh samples."""
-        members = list(self._held) if members is None else list(members)
+        """One step of the listed members (default: the active ones), on ``batch`` (slots, B, ·) or fresh samples."""
+        members = list(self._live) if members is None else list(members)
         slots = [self._slot_of(i) for i in members]
         batch = self.sample_batch(members) if batch is None else Batch(*(t.detach() for t in batch))
         shape = batch.obs.shape[1:-1] + (self.act_dim,)
@@ -156,10 +179,9 @@ class PopulationSAC(SAC):
     # -- which members are computed
 
     def _slot_of(self, i: int) -> int:
-        try:
-            return self._slot[i]
-        except KeyError:
-            raise ValueError(f"member {i} is set aside (PopulationSAC.set_active): it cannot act or learn") from None
+        if i not in self._slot or i not in self._live:  # padding is set aside too
+            raise ValueError(f"member {i} is set aside (PopulationSAC.set_active): it cannot act or learn")
+        return self._slot[i]
 
     def _stacked(self) -> list[tuple[Callable[[], torch.Tensor], Callable[[torch.Tensor], None]]]:
         """(get, set) of every tensor with a member axis: weights, targets, Adam moments and steps, temperature."""
@@ -181,13 +203,22 @@ class PopulationSAC(SAC):
         The training loop calls it whenever a run finishes, so a population's last members step at
         their own cost, not at the cost of all M. A set-aside member keeps its buffer, generators and
         counters, and :meth:`member_state_dict` still gives its whole state; made active again, it
-        continues exactly where it stopped. The slots follow the members' order.
+        continues exactly where it stopped. The slots follow the members' order; with ``pad`` there
+        are ``slot_count(M, len(members))`` of them, the padding taken from the members already in
+        slots first (lowest index first), so the tensors move only when the slot count changes.
         """
-        new = sorted({int(i) for i in members})
-        if not new or new == self._held:  # an empty population computes nothing anyway: keep its tensors
+        live = sorted({int(i) for i in members})
+        if not live:  # an empty population computes nothing anyway: keep its tensors
             return
-        if not all(0 <= i < self.members for i in new):
-            raise ValueError(f"set_active: members must be in 0..{self.members - 1}, got {new}")
+        if not all(0 <= i < self.members for i in live):
+            raise ValueError(f"set_active: members must be in 0..{self.members - 1}, got {live}")
+        size = slot_count(self.members, len(live)) if self.pad else len(live)
+        spare = [i for i in self._held if i not in live] + [i for i in range(self.members)
+                                                             if i not in live and i not in self._slot]
+        new = sorted(live + spare[:size - len(live)])
+        self._live = live
+        if new == self._held:
+            return
         for i in self._held:
             if i not in new:
                 self._parked[i] = self._net_state(self._slot[i])
@@ -202,7 +233,12 @@ class PopulationSAC(SAC):
 
     @property
     def active(self) -> list[int]:
-        """The members whose networks are computed (:meth:`set_active`; at first all)."""
+        """The members that act and learn (:meth:`set_active`; at first all)."""
+        return list(self._live)
+
+    @property
+    def slots(self) -> list[int]:
+        """The members whose networks the stacked tensors hold, slot by slot: the active ones and the padding."""
         return list(self._held)
 
     # -- one member in the one-learner layout
