@@ -193,17 +193,24 @@ def evaluate_skills(
 ) -> dict[str, Any]:
     """Fresh rollouts of every skill: discriminator accuracy over their states, per-skill velocity.
 
-    Returns ``accuracy`` (share of visited states whose argmax q(z|s) is the skill that visited
+    With ``deterministic=False`` the actions' noise is seeded by each episode's seed: the result depends on the
+    skills and ``seed`` alone. Returns ``accuracy`` (share of visited states whose argmax q(z|s) is the skill that visited
     them; None without a discriminator: the authors' imported skills), ``per_skill`` rows (accuracy,
     mean forward velocity, final torso x) and ``traces`` (torso x and height of each skill's first
     episode, for the skills figure).
     """
     correct = total = 0
     per_skill, traces = [], []
+    # sampled actions draw noise seeded by the episode, so that no earlier use of the agent's generator (training,
+    # another measurement) moves this one; the generator is given back as it was
+    gen = None if deterministic else getattr(agent, "generator", None)
+    saved = gen.get_state() if gen is not None else None
     for z in range(n_skills):
         env = SkillEnv(make_env(), n_skills, skill=z)
         accs, vels, final_x = [], [], []
         for ep in range(episodes):
+            if gen is not None:
+                gen.manual_seed(seed + 1000 * z + ep)
             r = rollout(env, lambda o: agent.act(o, deterministic=deterministic), seed=seed + 1000 * z + ep)
             if disc is not None:
                 device = next(disc.parameters()).device
@@ -218,6 +225,8 @@ def evaluate_skills(
         env.close()
         per_skill.append({"skill": z, "accuracy": float(np.mean(accs)) if accs else None,
                           "velocity": float(np.mean(vels)), "distance": float(np.mean(final_x))})
+    if gen is not None:
+        gen.set_state(saved)
     return {"accuracy": correct / max(total, 1) if disc is not None else None, "per_skill": per_skill,
             "traces": traces}
 

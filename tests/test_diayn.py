@@ -169,3 +169,24 @@ def test_policy_entropy_matches_the_gaussian_entropy_when_tanh_is_linear():
     # Monte-Carlo over 256 samples: standard error sqrt(2 * 0.5 / 256) ~ 0.06 nats.
     assert policy_entropy(agent, seed=1) == pytest.approx(expected, abs=0.2)
     assert policy_entropy(agent, seed=1) == policy_entropy(agent, seed=1)
+
+
+def test_sampled_skill_evaluation_depends_on_the_skills_and_its_seed_alone():
+    """What ran before on the agent's generator moves no sampled measurement, and the generator is given back."""
+    from ist.diayn import evaluate_skills, make_source_env, train_diayn
+
+    pre = {"n_skills": 2, "steps": 200, "episode_steps": 50, "hidden_sizes": [16], "disc_hidden_sizes": [16],
+           "policy_lr": 3e-4, "q_lr": 3e-4, "disc_lr": 3e-4, "batch_size": 16, "buffer_size": 500,
+           "learning_starts": 100, "gamma": 0.99, "tau": 0.005, "alpha": 0.1, "checkpoint_every": 100,
+           "disc_features": "qvel"}
+    agent, _ = train_diayn(pre, seed=1, device="cpu", compile=False, progress=False)
+    env = lambda: make_source_env(20)  # noqa: E731
+    first = evaluate_skills(env, agent, agent.disc, 2, 1, seed=5, deterministic=False)
+    state = agent.generator.get_state()
+    torch.randn(100, generator=agent.generator)  # another measurement's draws
+    moved = agent.generator.get_state()
+    again = evaluate_skills(env, agent, agent.disc, 2, 1, seed=5, deterministic=False)
+    assert first["accuracy"] == again["accuracy"] and first["per_skill"] == again["per_skill"]
+    assert torch.equal(agent.generator.get_state(), moved) and not torch.equal(state, moved)
+    other = evaluate_skills(env, agent, agent.disc, 2, 1, seed=6, deterministic=False)
+    assert other["per_skill"] != first["per_skill"]  # the seed does pick the noise
