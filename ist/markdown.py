@@ -1,7 +1,8 @@
 """Markdown tables: the one writer of every table a report or the README shows.
 
 A table is a header and rows of cells; each cell is written with ``str`` (format numbers before), a
-``|`` inside a cell is escaped so that it never splits a column, and every row has the header's width.
+``|`` inside a cell is escaped so that it never splits a column, an empty cell is ``| |``, and every row
+has the header's width.
 """
 
 from __future__ import annotations
@@ -10,7 +11,12 @@ from typing import Any, Sequence
 
 
 def _cell(value: Any) -> str:
-    return str(value).replace("|", "\\|").replace("\n", " ")
+    text = str(value).replace("|", "\\|").replace("\n", " ")
+    return f" {text} " if text else " "  # an empty cell is one space: "| |"
+
+
+def _row(cells: Sequence[Any]) -> str:
+    return "|" + "|".join(_cell(c) for c in cells) + "|"
 
 
 def markdown_table(header: Sequence[Any], rows: Sequence[Sequence[Any]], *, align: Sequence[str] | None = None) -> str:
@@ -26,9 +32,9 @@ def markdown_table(header: Sequence[Any], rows: Sequence[Sequence[Any]], *, alig
     align = list(align) if align is not None else [""] * width
     if len(align) != width or any(a not in marks for a in align):
         raise ValueError(f"align must give one of {sorted(marks)} for each of the {width} columns, got {align!r}")
-    lines = ["| " + " | ".join(_cell(h) for h in header) + " |", "|" + "|".join(marks[a] for a in align) + "|"]
+    lines = [_row(header), "|" + "|".join(marks[a] for a in align) + "|"]
     for i, row in enumerate(rows):
         if len(row) != width:
             raise ValueError(f"row {i} has {len(row)} cells, the header {width}: {list(row)!r}")
-        lines.append("| " + " | ".join(_cell(c) for c in row) + " |")
+        lines.append(_row(row))
     return "\n".join(lines) + "\n"

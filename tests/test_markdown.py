@@ -4,8 +4,8 @@ from ist.markdown import markdown_table
 
 
 def test_a_table_has_its_header_rule_and_rows_and_escapes_pipes():
-    out = markdown_table(["method", "rate"], [["ist", "46.4 [38.2, 55.1]"], ["a|b", 0.5]], align=["", "r"])
-    assert out == ("| method | rate |\n|---|---:|\n| ist | 46.4 [38.2, 55.1] |\n| a\\|b | 0.5 |\n")
+    out = markdown_table(["method", "rate"], [["ist", "46.4 [38.2, 55.1]"], ["a|b", 0.5], ["", "x"]], align=["", "r"])
+    assert out == ("| method | rate |\n|---|---:|\n| ist | 46.4 [38.2, 55.1] |\n| a\\|b | 0.5 |\n| | x |\n")
 
 
 def test_a_row_of_another_width_or_a_bad_alignment_is_refused():

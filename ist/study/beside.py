@@ -99,25 +99,22 @@ def markdown(grid: pd.DataFrame, budget: pd.DataFrame, diffs: pd.DataFrame, firs
         fam_levels = [lv for lv in levels if lv.family == fam]
         if not fam_levels:
             continue
-        def row(label: str, cells, fam_levels=fam_levels) -> str:
-            return f"| {label} | " + " | ".join(cells(lv.name) for lv in fam_levels) + " |"
+        def row(label: str, cells, fam_levels=fam_levels) -> list[str]:
+            return [label, *(cells(lv.name) for lv in fam_levels)]
 
-        out += [f"| {FAMILY_LABELS.get(fam, fam)} | " + " | ".join(lv.label for lv in fam_levels) + " |",
-                "|---|" + "---|" * len(fam_levels)]
-        out += [row(LABELS.get(m, m), lambda lv, m=m: authors_cells.get((m, lv), MISSING_CELL)) for m in methods]
-        out += [row(f"{m.upper()}, our skills (the first study)", lambda lv, m=m: first_cells.get((m, lv), MISSING_CELL))
-                for m in first_methods]
-        out += [row(f"*{m.upper()}, paper*", lambda lv, m=m: f"*{paper_cell(m, lv)}*") for m in ("ist", "pst", "pss", "sac")]
+        rows = [row(LABELS.get(m, m), lambda lv, m=m: authors_cells.get((m, lv), MISSING_CELL)) for m in methods]
+        rows += [row(f"{m.upper()}, our skills (the first study)", lambda lv, m=m: first_cells.get((m, lv), MISSING_CELL))
+                 for m in first_methods]
+        rows += [row(f"*{m.upper()}, paper*", lambda lv, m=m: f"*{paper_cell(m, lv)}*") for m in ("ist", "pst", "pss", "sac")]
         for b in budget.itertuples(index=False):
             if b.family == fam:
-                out.append(row(f"{LABELS.get(b.method, b.method)}, {b.episodes} episodes (the paper's budget)",
-                               lambda lv, b=b: cell_text(b.success_rate, b.ci_low, b.ci_high) if lv == b.level else ""))
+                rows.append(row(f"{LABELS.get(b.method, b.method)}, {b.episodes} episodes (the paper's budget)",
+                                lambda lv, b=b: cell_text(b.success_rate, b.ci_low, b.ci_high) if lv == b.level else ""))
         for ref in REFERENCES:
             for m in methods:
                 if m != ref and any((ref, m, lv.name) in diff_cells for lv in fam_levels):
-                    label = f"{ref} − {m}"
-                    out.append(row(label, lambda lv, ref=ref, m=m: diff_cells.get((ref, m, lv), MISSING_CELL)))
-        out.append("")
+                    rows.append(row(f"{ref} − {m}", lambda lv, ref=ref, m=m: diff_cells.get((ref, m, lv), MISSING_CELL)))
+        out += [markdown_table([FAMILY_LABELS.get(fam, fam), *(lv.label for lv in fam_levels)], rows)]
     if st.get("slab"):
         out += [slab_markdown(authors_cells, levels, st["slab"]), ""]
     return "\n".join(out)
@@ -155,18 +152,16 @@ def front_table(grid: pd.DataFrame, budget: pd.DataFrame, first: pd.DataFrame, l
     """
     rate = lambda df: {(r.method, r.level): f"{100 * r.success_rate:.1f}" for r in df.itertuples(index=False)}  # noqa: E731
     src = {"authors": rate(grid), "first": rate(first[first["alpha"] == "auto"] if len(first) else first)}
-    head = ["| | " + " | ".join(f"{FAMILY_LABELS.get(lv.family, lv.family)} {lv.label}" for lv in levels) + " |",
-            "|---|" + "---|" * len(levels)]
+    header = ["", *(f"{FAMILY_LABELS.get(lv.family, lv.family)} {lv.label}" for lv in levels)]
     rows = []
     for label, where, m in FRONT_ROWS:
-        cells = [f"*{paper_cell(m, lv.name)}*" if where == "paper" else src[where].get((m, lv.name), "·")
-                 for lv in levels]
-        rows.append(f"| {label} | " + " | ".join(cells) + " |")
+        rows.append([label, *(f"*{paper_cell(m, lv.name)}*" if where == "paper" else src[where].get((m, lv.name), "·")
+                              for lv in levels)])
     for (method, episodes), cells in _budget_cells(budget).items():
         label = next((lb for lb, where, m in FRONT_ROWS if where == "authors" and m == method), method)
-        rows.append(f"| {label}, {episodes} episodes | "
-                    + " | ".join(cell_text(*cells[lv.name]) if lv.name in cells else "" for lv in levels) + " |")
-    return "\n".join(head + rows) + "\n"
+        rows.append([f"{label}, {episodes} episodes",
+                     *(cell_text(*cells[lv.name]) if lv.name in cells else "" for lv in levels)])
+    return markdown_table(header, rows)
 
 
 def _budget_cells(budget: pd.DataFrame) -> dict[tuple[str, int], dict[str, tuple[float, float, float]]]:

@@ -17,6 +17,7 @@ from typing import Iterable, Sequence
 
 import pandas as pd
 
+from ist.markdown import markdown_table
 from ist.report import METHOD_LABELS
 from ist.study.bootstrap import bootstrap_difference_ci
 from ist.study.load import Run
@@ -71,16 +72,16 @@ def cell_comparison(runs: Sequence[Run], study: Sequence[Run], side: str) -> pd.
 
 def comparison_markdown(df: pd.DataFrame, side: str = "yours", notes: Sequence[str] = ()) -> str:
     """:func:`cell_comparison`'s rows as a table in %: both cells, the difference, its verdict; ``notes`` below."""
-    lines = [f"| Method | Level | alpha | {side.capitalize()} | The study's | Episodes | {side.capitalize()} − study |",
-             "|---|---|---|---|---|---|---|"]
+    header = ["Method", "Level", "alpha", side.capitalize(), "The study's", "Episodes", f"{side.capitalize()} − study"]
+    rows = []
     for r in df.itertuples(index=False):
         diff = difference_text(r.difference, r.ci_low, r.ci_high).replace("-", "−")
-        lines.append(f"| {METHOD_LABELS.get(r.method, r.method)} | {r.level} | {r.alpha} | "
+        rows.append([METHOD_LABELS.get(r.method, r.method), r.level, r.alpha,
                      f"{cell_text(getattr(r, side), getattr(r, f'{side}_low'), getattr(r, f'{side}_high'))} "
-                     f"({r.seeds} seed{'s' if r.seeds != 1 else ''}) | "
-                     f"{cell_text(r.study, r.study_low, r.study_high)} ({r.study_seeds} seeds) | first {r.episodes} | "
-                     f"{diff}: {verdict(r.ci_low, r.ci_high, above=f'{side} higher', below=f'{side} lower')} |")
-    return "\n".join(lines + ([""] + [f"- {n}" for n in notes] if notes else [])) + "\n"
+                     f"({r.seeds} seed{'s' if r.seeds != 1 else ''})",
+                     f"{cell_text(r.study, r.study_low, r.study_high)} ({r.study_seeds} seeds)", f"first {r.episodes}",
+                     f"{diff}: {verdict(r.ci_low, r.ci_high, above=f'{side} higher', below=f'{side} lower')}"])
+    return markdown_table(header, rows) + ("\n".join([""] + [f"- {n}" for n in notes]) + "\n" if notes else "")
 
 
 def notes(yours: list[Run], study: list[Run], compared: pd.DataFrame, inputs_dir: Path) -> list[str]:

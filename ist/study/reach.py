@@ -22,6 +22,7 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
+from ist.markdown import markdown_table
 from ist.study.load import Run
 from ist.study.studies import FIRST, Study
 
@@ -107,7 +108,7 @@ def reach_markdown(rows: Sequence[Mapping[str, Any]], level_labels: Mapping[str,
         levels = list(dict.fromkeys(r["level"] for r in sub))
         heads = [f"{level_labels.get(lv, lv)} (obstacle at x {next(r['obstacle_x'] for r in sub if r['level'] == lv):.1f}; "
                  f"{next(r['goal'] for r in sub if r['level'] == lv)})" for lv in levels]
-        out += ["| method | " + " | ".join(heads) + " |", "|---|" + "---|" * len(levels)]
+        rows = []
         for method, alpha in dict.fromkeys((r["method"], r["alpha"]) for r in sub):
             cells = []
             for lv in levels:
@@ -116,9 +117,8 @@ def reach_markdown(rows: Sequence[Mapping[str, Any]], level_labels: Mapping[str,
                              f"{np.mean([r['max_x'] for r in rs]):.1f} m ({np.mean([r['max_rise'] for r in rs]):.2f} m), "
                              f"{sum(bool(r['success']) for r in rs)}/{len(rs)}"
                              + (f", flipped {100 * f:.0f} %" if (f := np.mean([r['flipped'] for r in rs])) >= 0.01 else ""))
-            name = method.upper() + ("" if alpha == "auto" else f", alpha {alpha}")
-            out.append(f"| {name} | " + " | ".join(cells) + " |")
-        out.append("")
+            rows.append([method.upper() + ("" if alpha == "auto" else f", alpha {alpha}"), *cells])
+        out += [markdown_table(["method", *heads], rows)]
     return "\n".join(out)
 
 

@@ -18,6 +18,7 @@ from pathlib import Path
 import pandas as pd
 
 from ist.io import read_json, write_json, write_text
+from ist.markdown import markdown_table
 from ist.params import ParamError
 from ist.study import inputs, plan, record
 from ist.study import train as training
@@ -119,24 +120,25 @@ def comparison_markdown(df: pd.DataFrame, build: dict, ranks: pd.DataFrame | Non
              f"Success rate (%) within the training episodes, 95 % interval from the study's two-level bootstrap; "
              f"skills built on {build['cpu']} (torch CPU capability {build['torch_cpu_capability']}), "
              f"data/skills {build['source']['data/skills']}, data/collect {build['source']['data/collect']}. "
-             "Not part of Table 1.\n",
-             "| Method | Level | Other build | The study's | Other − study |", "|---|---|---|---|---|"]
+             "Not part of Table 1.\n"]
+    rows = []
     for r in df.itertuples():
         diff = difference_text(r.difference, r.ci_low, r.ci_high).replace("-", "−")
-        lines.append(f"| {r.method.upper()} | {r.level} | {cell_text(r.rebuilt, r.rebuilt_low, r.rebuilt_high)} | "
-                     f"{cell_text(r.study, r.study_low, r.study_high)} | "
-                     f"{diff}: {verdict(r.ci_low, r.ci_high, above='other build higher', below='other build lower')} |")
+        rows.append([r.method.upper(), r.level, cell_text(r.rebuilt, r.rebuilt_low, r.rebuilt_high),
+                     cell_text(r.study, r.study_low, r.study_high),
+                     f"{diff}: {verdict(r.ci_low, r.ci_high, above='other build higher', below='other build lower')}"])
+    lines.append(markdown_table(["Method", "Level", "Other build", "The study's", "Other − study"], rows).rstrip("\n"))
     if ranks is not None and len(ranks):
         lines += ["", "IST against each method, within each set of runs (the study's differences.csv and its verdicts):",
-                  "", "| Level | IST − | Other build | The study's |", "|---|---|---|---|"]
-        lines += [f"| {r.level} | {r.versus.upper()} | " + " | ".join(_beside(r)) + " |" for r in ranks.itertuples()]
+                  "", markdown_table(["Level", "IST −", "Other build", "The study's"],
+                                     [[r.level, r.versus.upper(), *_beside(r)] for r in ranks.itertuples()]).rstrip("\n")]
     if temps is not None and len(temps):
         arm = temps.alpha.iloc[0]
         lines += ["", f"Each method at the temperature arm's fixed alpha {arm} against itself at auto, within each set "
                   "of runs (the study's temperature.csv):", "",
-                  f"| Level | Method: {arm} − auto | Other build | The study's |", "|---|---|---|---|"]
-        lines += [f"| {r.level} | {r.method.upper()} | " + " | ".join(_beside(r, f"{arm} higher", f"{arm} lower"))
-                  + " |" for r in temps.itertuples()]
+                  markdown_table(["Level", f"Method: {arm} − auto", "Other build", "The study's"],
+                                 [[r.level, r.method.upper(), *_beside(r, f"{arm} higher", f"{arm} lower")]
+                                  for r in temps.itertuples()]).rstrip("\n")]
     return "\n".join(lines) + "\n"
 
 

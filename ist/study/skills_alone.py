@@ -16,6 +16,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from ist.markdown import markdown_table
+
 #: the skill sets measured: (name in the table, the method whose skills they are)
 SKILL_SETS = (("primitive", "pst"), ("independent", "ist"))
 #: and in a study of the authors' skills, their published independent skills too
@@ -91,9 +93,6 @@ def skills_alone_markdown(rows: list[dict[str, Any]], level_labels: Mapping[str,
             f" ({100 * r['success_rate']:.0f} %)" if r["success_rate"] > 0 else "") for r in sub}
         out += [f"**{name.capitalize()} skills** (final torso x over {sub[0]['episodes']} sampled episodes; "
                 "success rate where above 0)", "",
-                "| skill | " + " | ".join(level_labels.get(lv, lv) for lv in levels) + " |",
-                "|---|" + "---|" * len(levels)]
-        for k in sorted({r["skill"] for r in sub}):
-            out.append(f"| {k} | " + " | ".join(cells.get((k, lv), "") for lv in levels) + " |")
-        out.append("")
+                markdown_table(["skill", *(level_labels.get(lv, lv) for lv in levels)],
+                               [[k, *(cells.get((k, lv), "") for lv in levels)] for k in sorted({r["skill"] for r in sub})])]
     return "\n".join(out)

@@ -7,6 +7,7 @@ from typing import Any, Iterable, Mapping, Sequence
 import numpy as np
 import pandas as pd
 
+from ist.markdown import markdown_table
 from ist.params import FAMILIES, METHODS
 from ist.report import FAMILY_LABELS, METHOD_LABELS
 from ist.study.bootstrap import CI_LEVEL, N_BOOT, bootstrap_ci, bootstrap_difference_ci
@@ -150,9 +151,8 @@ def temperature_markdown(temps: pd.DataFrame, levels: Sequence[Level], arm_alpha
     cells = {(r.method, r.level): f"{difference_text(r.difference, r.ci_low, r.ci_high)}: "
              f"{verdict(r.ci_low, r.ci_high, above=f'{arm} higher', below=f'{arm} lower')}"
              for r in temps.itertuples(index=False)}
-    rows = [f"| {METHOD_LABELS.get(m, m)}: {arm} − auto | "
-            + " | ".join(cells.get((m, lv.name), MISSING_CELL) for lv in levels) + " |" for m in METHODS]
-    return "\n".join(_header(levels) + rows) + "\n"
+    return _table1(levels, [[f"{METHOD_LABELS.get(m, m)}: {arm} − auto",
+                             *(cells.get((m, lv.name), MISSING_CELL) for lv in levels)] for m in METHODS])
 
 
 def success_within(runs: Iterable[Run], steps: int) -> pd.DataFrame:
@@ -203,10 +203,8 @@ def differences_markdown(diffs: pd.DataFrame, levels: Sequence[Level], *, alpha:
     sub = diffs[diffs["alpha"] == alpha] if len(diffs) else diffs
     cells = {(r.versus, r.level): f"{difference_text(r.difference, r.ci_low, r.ci_high)} {verdict(r.ci_low, r.ci_high)}"
              for r in sub.itertuples(index=False)}
-    rows = [f"| IST − {METHOD_LABELS.get(m, m)} | " + " | ".join(cells.get((m, lv.name), MISSING_CELL)
-                                                                for lv in levels) + " |"
-            for m in METHODS if m != "ist"]
-    return "\n".join(_header(levels) + rows) + "\n"
+    return _table1(levels, [[f"IST − {METHOD_LABELS.get(m, m)}", *(cells.get((m, lv.name), MISSING_CELL)
+                                                                  for lv in levels)] for m in METHODS if m != "ist"])
 
 
 def flat_metrics(table: pd.DataFrame, by: str = "alpha") -> dict[str, float]:
@@ -249,11 +247,11 @@ def cell_text(rate: float, lo: float, hi: float) -> str:
     return f"{100 * rate:.1f} [{100 * lo:.1f}, {100 * hi:.1f}]"
 
 
-def _header(levels: Sequence[Level]) -> list[str]:
+def _table1(levels: Sequence[Level], rows: Sequence[Sequence[str]]) -> str:
+    """Table 1's layout: the family on the header row (once, over its first level), the levels on the next."""
     fams = [FAMILY_LABELS.get(lv.family, lv.family) for lv in levels]
-    head1 = "| Environment | " + " | ".join(f if i == 0 or fams[i - 1] != f else "" for i, f in enumerate(fams)) + " |"
-    head2 = "| | " + " | ".join(lv.label for lv in levels) + " |"
-    return [head1, "|---|" + "---|" * len(levels), head2]
+    header = ["Environment", *(f if i == 0 or fams[i - 1] != f else "" for i, f in enumerate(fams))]
+    return markdown_table(header, [["", *(lv.label for lv in levels)], *rows])
 
 
 def _cells(table: pd.DataFrame, alpha: str) -> dict[tuple[str, str], str]:
@@ -272,9 +270,8 @@ def table_markdown(table: pd.DataFrame, levels: Sequence[Level], *, alpha: str =
     ``not run`` (never a number).
     """
     cells = _cells(table, format_alpha(alpha))
-    rows = [f"| {METHOD_LABELS.get(m, m)} | " + " | ".join(cells.get((m, lv.name), MISSING_CELL) for lv in levels) + " |"
-            for m in methods]
-    return "\n".join(_header(levels) + rows) + "\n"
+    return _table1(levels, [[METHOD_LABELS.get(m, m), *(cells.get((m, lv.name), MISSING_CELL) for lv in levels)]
+                            for m in methods])
 
 
 def paper_cell(method: str, level: str) -> str:
@@ -292,9 +289,9 @@ def beside_paper_markdown(table: pd.DataFrame, levels: Sequence[Level], *, alpha
     rows = []
     for m in methods:
         label = METHOD_LABELS.get(m, m)
-        rows.append(f"| {label} | " + " | ".join(cells.get((m, lv.name), MISSING_CELL) for lv in levels) + " |")
-        rows.append(f"| *{label}, paper* | " + " | ".join(f"*{paper_cell(m, lv.name)}*" for lv in levels) + " |")
-    return "\n".join(_header(levels) + rows) + "\n"
+        rows.append([label, *(cells.get((m, lv.name), MISSING_CELL) for lv in levels)])
+        rows.append([f"*{label}, paper*", *(f"*{paper_cell(m, lv.name)}*" for lv in levels)])
+    return _table1(levels, rows)
 
 
 def coverage(expected: Sequence[Unit], runs: Iterable[Run]) -> list[tuple[Unit, int]]:
