@@ -58,3 +58,30 @@ stages:
         cache: false
     - reports/study/authors/skills_alone.md:
         cache: false
+  level:  # each run against the paper's 1,000-episode budget, and IQM and P(X > Y) over the nine levels
+    wdir: ../..
+    cmd: python stages/study_level.py --study authors
+    deps:
+    - stages/study_level.py
+    - ist/study/budget.py
+    - ist/study/aggregate.py
+    - ist/study/load.py
+    - ist/study/plan.py
+    - ist/study/studies.py
+    - ist/study/tables.py         # the paper's Table 1
+    - ist/markdown.py
+    - study/authors/runs
+    - study/runs                  # SAC's runs (study.reuse)
+    params:
+    - study/authors/params.yaml:
+      - study
+      - envs
+    outs:
+    - reports/study/authors/budget.csv:
+        cache: false
+    - reports/study/authors/budget.md:
+        cache: false
+    - reports/study/authors/aggregate.csv:
+        cache: false
+    - reports/study/authors/aggregate.md:
+        cache: false
