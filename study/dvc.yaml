@@ -66,3 +66,82 @@ stages:
         cache: false
     - reports/study/skills_alone.md:
         cache: false
+  level:  # each run against the paper's 1,000-episode budget, and IQM and P(X > Y) over the nine levels
+    wdir: ..
+    cmd: python stages/study_level.py --study first
+    deps:
+    - stages/study_level.py
+    - ist/study/budget.py
+    - ist/study/aggregate.py
+    - ist/study/load.py
+    - ist/study/plan.py
+    - ist/study/studies.py
+    - ist/study/tables.py         # the paper's Table 1
+    - ist/markdown.py
+    - study/runs
+    params:
+    - study/params.yaml:
+      - study
+      - envs
+    outs:
+    - reports/study/budget.csv:
+        cache: false
+    - reports/study/budget.md:
+        cache: false
+    - reports/study/aggregate.csv:
+        cache: false
+    - reports/study/aggregate.md:
+        cache: false
+  untrained:  # success before learning: each method's untrained policy and random actions, and the paper's cells
+    wdir: ..
+    cmd: python stages/study_untrained.py
+    deps:
+    - stages/study_untrained.py
+    - ist/study/untrained.py
+    - ist/study/inputs.py
+    - ist/study/plan.py
+    - ist/study/studies.py
+    - ist/study/tables.py         # the paper's Table 1
+    - ist/transfer.py
+    - ist/runs.py
+    - ist/methods.py
+    - ist/sac
+    - ist/envs.py
+    - ist/geometry.py
+    - ist/source.py
+    - ist/gl.py
+    - ist/diayn.py
+    - ist/distill.py
+    - ist/authors.py
+    - ist/params.py
+    - ist/io.py
+    - ist/markdown.py
+    - ist/report.py
+    - ist/pipeline.py
+    - study/inputs
+    - study/authors/inputs
+    - data/authors/IcaNet.115.pt  # ist_published's skills
+    - study/runs                  # their episodes.tsv: the episodes begun before learning
+    - study/authors/runs
+    params:
+    - study/params.yaml:
+      - envs
+      - study.seeds
+      - transfer.max_steps
+      - transfer.learning_starts
+      - transfer.hidden_sizes
+      - transfer.input_clip
+      - transfer.skill_obs
+    - study/authors/params.yaml:
+      - envs
+      - study.seeds
+      - transfer.max_steps
+      - transfer.learning_starts
+      - transfer.hidden_sizes
+      - transfer.input_clip
+      - transfer.skill_obs
+    outs:
+    - reports/study/untrained.csv:
+        cache: false
+    - reports/study/untrained.md:
+        cache: false
