@@ -414,8 +414,8 @@ def test_the_readmes_figure_holds_the_readmes_table():
     from ist.study.studies import STUDIES
 
     grid, budget, ours, levels, _ = beside._committed(STUDIES["authors"], STUDIES["first"])
-    table = {ln.split(" | ")[0][2:]: ln.strip("| \n").split(" | ")[1:]
-             for ln in beside.front_table(grid, budget, ours, levels).splitlines()[2:]}
+    cells_of = lambda ln: [c.strip() for c in ln.strip()[1:-1].split("|")]  # noqa: E731
+    table = {cells_of(ln)[0]: cells_of(ln)[1:] for ln in beside.front_table(grid, budget, ours, levels).splitlines()[2:]}
     rows = {label: cells for _, label, cells in beside.front_rows(grid, budget, ours, levels)}
     pairs = [(front_label, fig_label) for front_label, where, m in beside.FRONT_ROWS
              for _, fig_label, w, fm in beside.FIGURE_ROWS if (w, fm) == (where, m)]

@@ -350,7 +350,7 @@ def test_table_markdown_layout(tmp_path, params):
     table = study.study_table(runs, n_boot=2000)
     levels = study.study_levels(params)
     md = study.table_markdown(table, levels).splitlines()
-    assert md[0] == "| Environment | HCH |  |  | HCA |  |  | HCU |  |  |"
+    assert md[0] == "| Environment | HCH | | | HCA | | | HCU | | |"
     assert md[2] == ("| | d=2.2 h=0.3 | d=3.2 h=0.3 | d=3.2 h=0.35 | u=8° | u=13.76° | u=19.5° "
                      "| h=0.25 | h=0.3 | h=0.35 |")
     assert [line.split(" | ")[0] for line in md[3:]] == ["| IST", "| PST", "| PSS", "| SAC"]

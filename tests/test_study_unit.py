@@ -299,7 +299,12 @@ def test_the_studys_stages_read_its_units_and_dvc_status_is_quiet(unit_run, tmp_
     torch.manual_seed(0)
     save_skill_net(tmp / "data" / "skills" / "skills.pt", SkillNet(17, 3, 6, [16]))  # skills_alone holds them
     write_study_inputs(tmp)
-    shutil.copy2(ROOT / "study" / "dvc.yaml", tmp / "study" / "dvc.yaml")
+    # the untrained stage reads both studies' inputs and plays 17,100 episodes: tests/test_study_untrained.py
+    # tests it on its own
+    stages = yaml.safe_load((ROOT / "study" / "dvc.yaml").read_text())
+    assert "untrained" in stages["stages"]
+    del stages["stages"]["untrained"]
+    (tmp / "study" / "dvc.yaml").write_text(yaml.safe_dump(stages, sort_keys=False))
     _run(["git", "init", "-q"], tmp)
     _run(["dvc", "init", "-q"], tmp)
     _run(["dvc", "repro", "study/dvc.yaml"], tmp)
@@ -308,7 +313,7 @@ def test_the_studys_stages_read_its_units_and_dvc_status_is_quiet(unit_run, tmp_
     status = _run(["dvc", "status", "study/dvc.yaml"], tmp)
     assert status.stdout.strip() == "Data and pipelines are up to date." and status.stderr == ""
     lock = yaml.safe_load((tmp / "study" / "dvc.lock").read_text())["stages"]
-    assert sorted(lock) == ["skills_alone", "tables"]
+    assert sorted(lock) == ["level", "skills_alone", "tables"]
     assert lock["tables"]["params"] == {"study/params.yaml": {
         "study": STUDY, "envs": STUDY_PARAMS["envs"], "transfer.max_steps": 30, "transfer.eval_episodes": 1,
         "transfer.input_clip": 5.0, "transfer.skill_obs": "terrain"}}  # the study's own params file (wdir: ..)
@@ -326,7 +331,7 @@ def test_the_studys_stages_read_its_units_and_dvc_status_is_quiet(unit_run, tmp_
     # dvc repro's default target, dvc.yaml, holds no study stage; the study's are found only below study/
     assert not [s for s in _run(["dvc", "stage", "list", "--name-only"], tmp).stdout.split() if "study" in s]
     assert sorted(_run(["dvc", "stage", "list", "--name-only", "study/dvc.yaml"], tmp).stdout.split()) == [
-        "study/dvc.yaml:skills_alone", "study/dvc.yaml:tables"]
+        "study/dvc.yaml:level", "study/dvc.yaml:skills_alone", "study/dvc.yaml:tables"]
 
 
 def test_ist_study_inputs_writes_the_skills_primitive_skills_and_bound_once(tmp_path, monkeypatch):
