@@ -19,6 +19,7 @@ from gymnasium.utils.env_checker import check_env  # noqa: E402
 
 from ist import params as ist_params  # noqa: E402
 from ist.params import STUDY_SCHEMA, ParamError, level_name, target_levels, validate  # noqa: E402
+from test_envs import _move_cheetah_away, _ray_top  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 PARAMS = yaml.safe_load((ROOT / "params.yaml").read_text())
@@ -51,23 +52,6 @@ def _slab(u):
     return env, env.unwrapped
 
 
-def _park(base):
-    """The cheetah far behind the track, so that rays from above see only the terrain."""
-    qpos = base.data.qpos.copy()
-    qpos[0] = -20.0
-    base.set_state(qpos, np.zeros(base.model.nv))
-    mujoco.mj_forward(base.model, base.data)
-
-
-def _ray_top(base, x, y=0.0):
-    """(height, geom name) of the first surface a ray straight down at (x, y) hits."""
-    geomid = np.array([-1], dtype=np.int32)
-    dist = mujoco.mj_ray(base.model, base.data, np.array([x, y, 10.0]), np.array([0.0, 0.0, -1.0]),
-                         None, 1, -1, geomid)
-    assert dist >= 0, f"ray at x={x} hit nothing"
-    return 10.0 - dist, mujoco.mj_id2name(base.model, mujoco.mjtObj.mjOBJ_GEOM, int(geomid[0]))
-
-
 def _bisect(pred, lo, hi, tol=1e-7):
     """The x in [lo, hi] where ``pred`` turns true (false at lo, true at hi)."""
     assert not pred(lo) and pred(hi)
@@ -90,7 +74,7 @@ def test_slab_foot_and_success_point_measured_by_rays(u):
     """At Table 1's slopes the face's foot and the 1.13 m point lie within 5 cm of the authors' slab at their
     rotations (the labels differ from pi - theta by up to 0.11 degrees), and match ist.envs' own geometry."""
     env, base = _slab(u)
-    _park(base)
+    _move_cheetah_away(base)
     foot, success = _measure(base)
     assert foot == pytest.approx(AUTHORS_FOOT_X[u], abs=0.05)
     assert success == pytest.approx(AUTHORS_SUCCESS_X[u], abs=0.05)
@@ -108,7 +92,7 @@ def test_authors_rotations_reproduce_their_numbers(u):
     """u = degrees(pi - theta) builds the authors' slab exactly: their numbers to their rounding."""
     exact = math.degrees(math.pi - AUTHORS_THETA[u])
     env, base = _slab(exact)
-    _park(base)
+    _move_cheetah_away(base)
     foot, success = _measure(base)
     assert foot == pytest.approx(AUTHORS_FOOT_X[u], abs=0.01)
     assert success == pytest.approx(AUTHORS_SUCCESS_X[u], abs=0.05)
@@ -139,7 +123,7 @@ def test_ground_height_is_what_the_rays_see(u):
     """The observation's terrain (height_above_ground, the skills' terrain view) is the compiled terrain:
     the floor, the slab's face and its near and far edges, the box past the slab's end, the floor past 18."""
     env, base = _slab(u)
-    _park(base)
+    _move_cheetah_away(base)
     xs = np.concatenate([np.linspace(-2.0, 20.0, 221), [envs.hca_foot_x(u, "slab") + 1e-4, 18.0 - 1e-4, 18.01]])
     for x in xs:
         z, geom = _ray_top(base, x)
@@ -154,7 +138,7 @@ def test_ground_height_is_what_the_rays_see(u):
 def test_at_8_degrees_the_slab_starts_with_a_1_6_cm_step():
     """The slab's near end is fixed (x = 8 - 7 cos u), so at 8 degrees its upper edge clears the floor."""
     env, base = _slab(8.0)
-    _park(base)
+    _move_cheetah_away(base)
     foot = envs.hca_foot_x(8.0, "slab")
     z, geom = _ray_top(base, foot + 1e-4)
     assert geom == "slab" and z == pytest.approx(math.cos(math.radians(8)) - 7 * math.sin(math.radians(8)), abs=1e-3)
