@@ -1,6 +1,7 @@
 # The IST pipeline (paper Fig. 2-4). Each stage is one script in stages/ that lists itself and every ist module it
 # runs in deps (tests/test_pipeline.py checks both ways), but for the plumbing every stage shares: ist/params.py,
-# ist/pipeline.py, ist/io.py and the geometry check the params run (ist/geometry.py); the params are tracked.
+# ist/pipeline.py, ist/io.py and what the params check imports (ist/geometry.py, ist/methods.py) where the stage
+# itself never reaches it; the params' values are tracked.
 # `dvc repro` runs it all; `dvc exp run -S transfer.env=hcu` reruns only transfer and tables.
 stages:
   pretrain_diayn:
@@ -62,6 +63,7 @@ stages:
       - ist/ica.py
       - ist/collect.py
       - ist/report.py
+      - ist/methods.py      # report.py's labels
       - data/collect
     params:
       - seed
@@ -82,6 +84,7 @@ stages:
       - stages/distill_skills.py
       - ist/distill.py
       - ist/report.py
+      - ist/methods.py      # report.py's labels
       - data/collect
       - data/ica
     params:
@@ -107,6 +110,7 @@ stages:
       - stages/transfer.py
       - ist/runs.py
       - ist/transfer.py
+      - ist/methods.py      # the methods' records
       - ist/executor.py
       - ist/sac
       - ist/envs.py
@@ -138,6 +142,8 @@ stages:
     deps:
       - stages/tables.py
       - ist/report.py
+      - ist/methods.py      # the methods' labels and colours
+      - ist/markdown.py
       - ist/render.py
       - ist/envs.py
       - ist/geometry.py

@@ -174,14 +174,14 @@ def _static_closure(script: Path, skip: frozenset[str] = frozenset()) -> set[str
 
 def test_each_stage_lists_the_code_it_runs_and_no_other(repo: Path):
     """Runs after the repro above. Every ist module a stage imported while it ran is in its deps, but for the
-    plumbing (:data:`PLUMBING`) and what only the params check imports (the geometry check of ist.envs, when the
-    stage itself never reaches ist.envs); and every module its deps name is one its script can import at all."""
+    plumbing (:data:`PLUMBING`) and what only the params check imports (ist.geometry, ist.methods: where the
+    stage itself never reaches them); and every module its deps name is one its script can import at all."""
     stages = yaml.safe_load((ROOT / "dvc.yaml").read_text())["stages"]
     by_script = {st["cmd"].split()[1]: (name, st) for name, st in stages.items()}
     checked = set(json.loads(_run([sys.executable, "-c", "import json; from ist.params import load; "
                                    "from ist.pipeline import ist_modules; load(); print(json.dumps(ist_modules()))"],
                                   repo).stdout)) - PLUMBING
-    assert "ist/envs.py" in checked  # the geometry check: a stage that builds no target env need not list it
+    assert {"ist/geometry.py", "ist/methods.py"} <= checked and "ist/envs.py" not in checked  # no env code
     ran = [json.loads(line) for line in IMPORTS_FILE.read_text().splitlines()]
     assert {r["script"] for r in ran} >= set(by_script), "a stage did not run in the repro"
     for r in ran:
