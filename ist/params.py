@@ -15,6 +15,7 @@ from typing import Any, Callable
 
 import yaml
 
+from ist.geometry import HCA_LAYOUTS, validate_geometry  # envs.hca.layout: the first is the default
 from ist.methods import ALL_METHODS as _ALL_METHODS
 from ist.methods import EXTRA_METHODS as _EXTRA_METHODS
 from ist.methods import PAPER_METHODS, REGISTRY
@@ -301,7 +302,7 @@ SCHEMA: dict[str, Any] = {
         "retries": _int(0),
         "checkpoint_seconds": _float(0),
     },
-    "envs": None,  # checked by _check_envs against ist.envs.validate_geometry
+    "envs": None,  # checked by _check_envs against ist.geometry.validate_geometry
 }
 
 #: A study's own params file (``study/params.yaml``, ist.study.Study.params): everything its units train
@@ -398,19 +399,17 @@ def _check_section(prefix: str, schema: dict, values: Any) -> dict:
     return out
 
 
-HCA_LAYOUTS = ("ramp", "slab")  # envs.hca.layout (ist.geometry.HCA_LAYOUTS; the first is the default)
 FAMILY_KEYS = {"hca": ("layout",)}  # keys of envs.<family> besides levels
 
 
 def _check_envs(values: Any) -> dict:
-    """``envs``: each family's levels, checked by :func:`ist.envs.validate_geometry`.
+    """``envs``: each family's levels, checked by :func:`ist.geometry.validate_geometry`.
 
     ``envs.hca.layout`` (``ramp``, the default, or ``slab``) is every HCA level's layout unless the level
     names its own; it is folded into each level's geometry, where a slab level keeps ``layout: slab``
     and a ramp level none (its geometry as before the key existed), so ``{family: {levels: [...]}}``
     is the normalised form and checking it again gives it back.
     """
-    from ist.geometry import validate_geometry
 
     if not isinstance(values, dict):
         raise ParamError(f"envs must map each of {', '.join(FAMILIES)} to {{levels: [...]}}, got {values!r}")
