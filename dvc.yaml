@@ -1,7 +1,10 @@
 # The IST pipeline (paper Fig. 2-4). Each stage is one script in stages/ that lists itself and every ist module it
 # runs in deps (tests/test_pipeline.py checks both ways), but for the plumbing every stage shares: ist/params.py,
-# ist/pipeline.py, ist/io.py and what the params check imports (ist/geometry.py, ist/methods.py) where the stage
-# itself never reaches it; the params' values are tracked.
+# ist/pipeline.py, ist/io.py and what the params check imports (ist/bodies.py, ist/geometry.py, ist/methods.py)
+# where the stage itself never reaches it; the params' values are tracked.
+# `body` (halfcheetah | walker2d) picks the skills and levels every stage from collect_states_actions on uses; each
+# body's DIAYN is its own stage with its own params group and outputs, so `dvc exp run -S body=walker2d` starts
+# from the shipped Walker2d skills and never retrains or overwrites the cheetah's.
 # `dvc repro` runs it all; `dvc exp run -S transfer.env=hcu` reruns only transfer and tables.
 stages:
   pretrain_diayn:
@@ -33,6 +36,35 @@ stages:
       - reports/diayn_length.tsv:
           cache: false
 
+  pretrain_diayn_walker2d:  # the same DIAYN on Walker2d-v5 (ist/bodies.py), into its own place
+    cmd: python stages/pretrain_diayn.py walker2d
+    deps:
+      - stages/pretrain_diayn.py
+      - ist/sac
+      - ist/diayn.py
+      - ist/bodies.py
+      - ist/source.py
+      - ist/gl.py
+      - ist/rollout.py
+      - ist/authors.py      # the stage script imports it (pretrain.source: authors is the cheetah's)
+    params:
+      - seed
+      - device
+      - compile
+      - pretrain_walker2d
+    outs:
+      - data/diayn_walker2d:  # shipped in git like the cheetah's
+          cache: false
+          persist: true
+    metrics:
+      - reports/study/walker2d/diayn.json:
+          cache: false
+    plots:
+      - reports/study/walker2d/diayn.tsv:
+          cache: false
+      - reports/study/walker2d/diayn_length.tsv:
+          cache: false
+
   collect_states_actions:
     cmd: python stages/collect_states_actions.py
     deps:
@@ -44,10 +76,13 @@ stages:
       - ist/source.py
       - ist/gl.py
       - ist/rollout.py
+      - ist/bodies.py
       - data/diayn
+      - data/diayn_walker2d  # the skills of the body that `body` names
     params:
       - seed
       - device
+      - body
       - collect
     outs:
       - data/collect:
@@ -67,8 +102,10 @@ stages:
       - data/collect
     params:
       - seed
+      - body
       - ica
       - pretrain.n_skills
+      - pretrain_walker2d.n_skills
     outs:
       - data/ica:
           persist: true
@@ -89,6 +126,7 @@ stages:
       - data/ica
     params:
       - seed
+      - body
       - distill
     outs:
       - data/skills:
@@ -122,14 +160,17 @@ stages:
       - ist/diayn.py        # pst's and pss's
       - ist/authors.py      # ist_published's (one deps list serves every method of the matrix)
       - ist/params.py       # level names: the runs' directories
+      - ist/bodies.py
       - data/authors       # ist_published composes IcaNet.115.pt
       - data/diayn
+      - data/diayn_walker2d
       - data/skills
       - data/collect       # the key states S~ bound every skill method's inputs (transfer.input_clip)
     params:
       - seed
       - device
       - compile
+      - body
       - transfer
       - envs
       - ica.n_components   # bias composes IST's |Z^| zero skills
@@ -164,17 +205,24 @@ stages:
       - ist/study/plan.py
       - ist/study/studies.py
       - ist/study/tables.py
+      - ist/bodies.py
       - data/transfer
       - data/diayn
+      - data/diayn_walker2d
       - data/skills
       - data/collect
       - reports/diayn_length.tsv
+      - reports/study/walker2d/diayn_length.tsv
     params:
+      - body
       - transfer
       - envs
       - pretrain.n_skills
       - pretrain.gifs
       - pretrain.episode_steps
+      - pretrain_walker2d.n_skills
+      - pretrain_walker2d.gifs
+      - pretrain_walker2d.episode_steps
     outs:
       - reports/table.md:
           cache: false

@@ -6,6 +6,8 @@
 seed: 0            # master seed: every stage derives its generators from it
 device: auto       # auto | cpu | cuda   (auto = cuda when a GPU is visible)
 compile: true      # torch.compile the SAC update (faster; the same numbers as eager up to float rounding)
+body: halfcheetah  # halfcheetah | walker2d: the body every stage from collect_states_actions on works on (ist/bodies.py),
+                   # on that body's pretrained skills (data/diayn, data/diayn_walker2d) and levels (envs, envs.walker2d)
 
 pretrain:          # DIAYN on the source env hc (paper Sec. 3, Eq. 1-2)
   source: diayn          # diayn: train the skills here | authors: import the authors' six published skills
@@ -31,6 +33,30 @@ pretrain:          # DIAYN on the source env hc (paper Sec. 3, Eq. 1-2)
   eval_episodes: 2       # fresh rollouts per skill for the discriminator accuracy metric
   checkpoint_every: 10000  # env steps between resumable checkpoints
   gifs: true             # render one GIF per skill into reports/figures/skills/
+
+pretrain_walker2d: # DIAYN on Walker2d-v5 (stage pretrain_diayn_walker2d; skills in data/diayn_walker2d): pretrain's keys.
+                   # Its episodes end when the walker falls, as Walker2d-v5's do (docs/skills.md, "Walker2d")
+  source: diayn          # diayn only: the authors' published skills are HalfCheetah's
+  n_skills: 6
+  steps: 600000
+  milestones: [100000, 200000, 300000, 400000, 500000]
+  episode_steps: 250     # a skill a 2 s episode (Walker2d steps are 0.008 s), or until it falls
+  hidden_sizes: [256, 256]
+  disc_hidden_sizes: [256, 256]
+  policy_lr: 0.0003
+  q_lr: 0.0003
+  disc_lr: 0.0003
+  disc_features: x_velocity  # what tells the skills apart: how fast the torso goes forward
+  batch_size: 256
+  buffer_size: 600000
+  learning_starts: 5000
+  gamma: 0.99
+  tau: 0.005
+  alpha: 0.1
+  dtype: float32
+  eval_episodes: 2
+  checkpoint_every: 10000
+  gifs: true
 
 collect:           # Eq. 3-4: key states S~ and primitive actions A_z
   L: 20                  # trajectories per skill (held-out distillation KL falls with L: reports/distill_sweep.tsv)
@@ -104,3 +130,7 @@ envs:              # Table 1 levels: the geometry of each target family
   hch: {levels: [{d: 2.2, h: 0.3}, {d: 3.2, h: 0.3}, {d: 3.2, h: 0.35}]}   # finish line d, hurdle height h (m)
   hca: {levels: [{u: 8.0}, {u: 13.76}, {u: 19.5}]}                       # ramp slope u (degrees)
   hcu: {levels: [{h: 0.25}, {h: 0.3}, {h: 0.35}]}                       # step height h (m)
+  walker2d:        # body: walker2d's own levels, the same families and geometry keys (docs/environments.md)
+    hch: {levels: [{d: 2.2, h: 0.1}, {d: 2.2, h: 0.2}, {d: 3.2, h: 0.2}]}
+    hca: {levels: [{u: 8.0}, {u: 13.76}, {u: 19.5}]}
+    hcu: {levels: [{h: 0.05}, {h: 0.1}, {h: 0.15}]}

@@ -13,6 +13,11 @@ original DIAYN:
 so a perfect discriminator pays log |Z| per step and a uniform one pays 0. SAC's entropy
 term (Eq. 1) is the fixed scale ``alpha``. The discriminator step, the rewards and the SAC update
 are one compiled graph (benchmarks/diayn_update.py).
+
+Either body (:mod:`ist.bodies`) trains the same way on its own source env. Walker2d's episodes end
+when it falls, as Walker2d-v5's do; the loop bootstraps no value past a fall, so once the
+discriminator pays more than chance a skill that falls loses what it would have earned. The skill
+files record their body, and :func:`load_skills` refuses another's.
 """
 
 from __future__ import annotations
@@ -26,6 +31,7 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
+from ist.bodies import DEFAULT_BODY, check_body, get_body
 from ist.source import SOURCE_OBS_DIM, make_source
 from ist.rollout import rollout as run_episode
 from ist.sac import SAC, Adam, SACConfig, train
@@ -196,7 +202,7 @@ def evaluate_skills(
     With ``deterministic=False`` the actions' noise is seeded by each episode's seed: the result depends on the
     skills and ``seed`` alone. Returns ``accuracy`` (share of visited states whose argmax q(z|s) is the skill that visited
     them; None without a discriminator: the authors' imported skills), ``per_skill`` rows (accuracy,
-    mean forward velocity, final torso x) and ``traces`` (torso x and height of each skill's first
+    mean forward velocity, final torso x, steps played: fewer than the cap where the body fell) and ``traces`` (torso x and height of each skill's first
     episode, for the skills figure).
     """
     correct = total = 0
@@ -207,7 +213,7 @@ def evaluate_skills(
     saved = gen.get_state() if gen is not None else None
     for z in range(n_skills):
         env = SkillEnv(make_env(), n_skills, skill=z)
-        accs, vels, final_x = [], [], []
+        accs, vels, final_x, lengths = [], [], [], []
         for ep in range(episodes):
             if gen is not None:
                 gen.manual_seed(seed + 1000 * z + ep)
@@ -220,11 +226,13 @@ def evaluate_skills(
                 accs.append(float((pred == z).mean()))
             vels.append(float(r["x_velocity"].mean()))
             final_x.append(float(r["x"][-1] - r["x"][0]))
+            lengths.append(len(r["x_velocity"]))
             if ep == 0:
                 traces.append({"skill": z, "x": r["x"], "z": r["z"]})
         env.close()
         per_skill.append({"skill": z, "accuracy": float(np.mean(accs)) if accs else None,
-                          "velocity": float(np.mean(vels)), "distance": float(np.mean(final_x))})
+                          "velocity": float(np.mean(vels)), "distance": float(np.mean(final_x)),
+                          "steps": float(np.mean(lengths))})
     if gen is not None:
         gen.set_state(saved)
     return {"accuracy": correct / max(total, 1) if disc is not None else None, "per_skill": per_skill,
@@ -248,6 +256,29 @@ def policy_entropy(agent: SAC, seed: int, n: int = 256) -> float:
 
 EVAL_STEPS = 250  # the deterministic rollout over which skills are measured (issue 10: velocity over 250 steps)
 MOVING = 1.0  # m/s: a skill "moves" when |mean forward velocity| reaches this over the rollout
+ALIVE_STEPS = 1000  # the episode over which a body that can fall is watched for how long each skill stands
+WALKING = 0.5  # m/s: a skill that can fall "walks" forward at this over EVAL_STEPS steps without falling
+
+
+def alive_steps(make_env: Callable[[int], gym.Env], agent: SAC, n_skills: int, seed: int,
+                steps: int = ALIVE_STEPS) -> list[int]:
+    """Steps each skill plays (deterministic actions) before its body falls, of an episode of ``steps``.
+
+    ``make_env(steps)`` builds the source env with that cap; a skill that never falls scores ``steps``."""
+    out = []
+    for z in range(n_skills):
+        env = SkillEnv(make_env(steps), n_skills, skill=z)
+        out.append(len(rollout(env, lambda o: agent.act(o, deterministic=True), seed=seed + 1000 * z)["x_velocity"]))
+        env.close()
+    return out
+
+
+def walking_metrics(ev: dict[str, Any], alive: list[int]) -> dict[str, float]:
+    """The measures of a body that falls: ``skill<z>_alive_steps`` (:func:`alive_steps`) and ``walking_skills``,
+    the skills that go forward at >= :data:`WALKING` m/s over their whole :data:`EVAL_STEPS`-step rollout."""
+    metrics: dict[str, float] = {f"skill{z}_alive_steps": int(n) for z, n in enumerate(alive)}
+    metrics["walking_skills"] = sum(r["velocity"] >= WALKING and r["steps"] >= EVAL_STEPS for r in ev["per_skill"])
+    return metrics
 
 
 def skill_metrics(ev: dict[str, Any], ev_sampled: dict[str, Any]) -> dict[str, float]:
@@ -270,18 +301,24 @@ def skill_metrics(ev: dict[str, Any], ev_sampled: dict[str, Any]) -> dict[str, f
     return metrics
 
 
-def milestone_row(agent: "DIAYNAgent", steps: int, n_skills: int, episodes: int, seed: int) -> dict[str, float]:
-    """What a pretraining milestone records: accuracy, how many skills move, each skill's velocity and distance.
+def milestone_row(agent: "DIAYNAgent", steps: int, n_skills: int, episodes: int, seed: int,
+                  body: str = DEFAULT_BODY) -> dict[str, float]:
+    """What a pretraining milestone records: accuracy, how many skills move, each skill's velocity and distance
+    (and on a body that falls, how many walk and the steps each plays before it falls over its rollout).
 
     Only what the skills do: the spectrum of their actions is the pca_fastica stage's (ist.ica), so that no change
     to the decomposition retrains the skills."""
-    ev = evaluate_skills(lambda: make_source_env(EVAL_STEPS), agent, agent.disc, n_skills, episodes, seed=seed)
+    ev = evaluate_skills(lambda: make_source_env(EVAL_STEPS, body), agent, agent.disc, n_skills, episodes, seed=seed)
     row: dict[str, float] = {"steps": steps, "disc_accuracy": ev["accuracy"],
                              "moving_skills": sum(abs(r["velocity"]) >= MOVING for r in ev["per_skill"])}
     for r in ev["per_skill"]:
         row[f"skill{r['skill']}_velocity"] = r["velocity"]
     for r in ev["per_skill"]:
         row[f"skill{r['skill']}_distance"] = r["distance"]
+    if get_body(body).terminate_unhealthy:
+        row["walking_skills"] = sum(r["velocity"] >= WALKING and r["steps"] >= EVAL_STEPS for r in ev["per_skill"])
+        for r in ev["per_skill"]:
+            row[f"skill{r['skill']}_steps"] = r["steps"]
     return row
 
 
@@ -295,13 +332,14 @@ def sac_config(pre: dict, device: str, compile: bool = True) -> SACConfig:
     )
 
 
-def make_source_env(episode_steps: int) -> gym.Env:
-    return make_source(episode_steps)
+def make_source_env(episode_steps: int, body: str = DEFAULT_BODY) -> gym.Env:
+    """The body's source env with an episode cap of ``episode_steps``."""
+    return make_source(episode_steps, body)
 
 
 def train_diayn(pre: dict, *, seed: int, device: str = "auto", compile: bool = True, checkpoint_path=None,
-                progress: bool = True, steps: int | None = None):
-    """Train |Z| = ``pre['n_skills']`` DIAYN skills on ``hc``; returns (DIAYNAgent, training result).
+                progress: bool = True, steps: int | None = None, body: str = DEFAULT_BODY):
+    """Train |Z| = ``pre['n_skills']`` DIAYN skills on ``body``'s ``hc``; returns (DIAYNAgent, training result).
 
     ``steps`` (default ``pre['steps']``) is the total to reach: called again with more steps and the
     same checkpoint, training goes on from where it stopped (at an episode end: as if unbroken).
@@ -310,7 +348,7 @@ def train_diayn(pre: dict, *, seed: int, device: str = "auto", compile: bool = T
     and the policy's entropy at the episode's end. Resumes from ``checkpoint_path`` when it exists.
     """
     n = pre["n_skills"]
-    env = SkillEnv(make_source_env(pre["episode_steps"]), n)
+    env = SkillEnv(make_source_env(pre["episode_steps"], body), n)
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(seed)  # the discriminator's initial weights
         disc = Discriminator(n, pre["disc_hidden_sizes"], features=pre.get("disc_features", "full"))
@@ -325,26 +363,33 @@ def train_diayn(pre: dict, *, seed: int, device: str = "auto", compile: bool = T
     result = train(
         env, agent, pre["steps"] if steps is None else steps, seed=seed, checkpoint_path=checkpoint_path,
         checkpoint_every=pre["checkpoint_every"], episode_info_keys=("skill",),
-        progress="pretrain_diayn" if progress else None,
+        progress=get_body(body).pretrain_stage if progress else None,
         postfix=lambda: {"disc_acc": f"{float(agent.accuracy):.2f}"}, stop=on_episode_end,
     )
     env.close()
     return agent, result
 
 
-def save_skills(path, agent: DIAYNAgent, pre: dict) -> None:
-    """data/diayn/: the skill policy's actor and the discriminator, rebuildable without the params."""
+def save_skills(path, agent: DIAYNAgent, pre: dict, body: str = DEFAULT_BODY) -> None:
+    """data/diayn/: the skill policy's actor and the discriminator, rebuildable without the params.
+
+    The cheetah's record names no body (as before bodies existed: the shipped files stay byte for byte);
+    any other body's names its own."""
     from ist.io import save_torch
 
     n = pre["n_skills"]
-    save_torch(path / "policy.pt", {"actor": agent.actor.state_dict(), "n_skills": n,
-                                    "hidden_sizes": list(pre["hidden_sizes"]),
-                                    "obs_dim": SOURCE_OBS_DIM + n, "act_dim": agent.act_dim})
+    record = {"actor": agent.actor.state_dict(), "n_skills": n, "hidden_sizes": list(pre["hidden_sizes"]),
+              "obs_dim": SOURCE_OBS_DIM + n, "act_dim": agent.act_dim}
+    if body != DEFAULT_BODY:
+        record["body"] = body
+    save_torch(path / "policy.pt", record)
     save_torch(path / "discriminator.pt", {"state": agent.disc.state_dict(), "config": agent.disc.config})
 
 
-def load_skills(path, *, seed: int = 0, device: str = "auto") -> tuple[SAC, int]:
+def load_skills(path, *, seed: int = 0, device: str = "auto", body: str | None = None) -> tuple[SAC, int]:
     """Rebuild the skill policy pi(a|s,z) from data/diayn/policy.pt: (agent, n_skills).
+
+    ``body``: refuse skills another body learned (:func:`ist.bodies.check_body`); None reads any.
 
     The agent acts with ``act(obs, deterministic)`` and its ``actor(x)`` gives (mean, log_std). With
     ``pretrain.source: authors`` it is :class:`ist.authors.ImportedSkills` (the authors' six skills,
@@ -353,6 +398,8 @@ def load_skills(path, *, seed: int = 0, device: str = "auto") -> tuple[SAC, int]
     from ist.io import load_torch
 
     d = load_torch(path / "policy.pt")
+    if body is not None:
+        check_body(d.get("body"), body, str(path / "policy.pt"))
     if d.get("source") == "authors":
         from ist import authors
 

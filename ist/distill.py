@@ -17,6 +17,8 @@ import numpy as np
 import torch
 import torch.nn as nn
 
+from ist.bodies import DEFAULT_BODY, body_record, check_body, recorded_body
+
 SIGMA_EPS = 1e-6
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0
 UNBOUNDED = float(torch.finfo(torch.float32).max)
@@ -476,19 +478,23 @@ def train_distill(
     return net, log, metrics
 
 
-def save_skill_net(path, net: SkillNet):
-    """Save ``{"config", "state_dict"}`` of a :class:`SkillNet` atomically (see :func:`load_skill_net`)."""
+def save_skill_net(path, net: SkillNet, body: str = DEFAULT_BODY):
+    """Save ``{"config", "state_dict"}`` of a :class:`SkillNet` atomically (see :func:`load_skill_net`), and
+    ``body`` where it is not the cheetah."""
     from ist.io import save_torch
 
     state = {k: v.detach().cpu() for k, v in net.state_dict().items()}
-    return save_torch(path, {"config": dict(net.config), "state_dict": state})
+    return save_torch(path, {"config": dict(net.config), "state_dict": state, **body_record(body)})
 
 
-def load_skill_net(path, device: str | torch.device = "cpu") -> SkillNet:
-    """Rebuild a :class:`SkillNet` saved by :func:`save_skill_net` (``SkillNet(**config)``), in eval mode."""
+def load_skill_net(path, device: str | torch.device = "cpu", body: str | None = None) -> SkillNet:
+    """Rebuild a :class:`SkillNet` saved by :func:`save_skill_net` (``SkillNet(**config)``), in eval mode;
+    ``body`` refuses another body's skills."""
     from ist.io import load_torch
 
     ckpt = load_torch(path, map_location="cpu")
+    if body is not None:
+        check_body(recorded_body(ckpt), body, str(path))
     net = SkillNet(**ckpt["config"])
     net.load_state_dict(ckpt["state_dict"])
     return net.to(device).eval()

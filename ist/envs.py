@@ -1,10 +1,18 @@
-"""The source env (HalfCheetah-v5) and the three target envs of the paper (Figure 5).
+"""The source env (HalfCheetah-v5) and the three target envs of the paper (Figure 5), on either body.
 
 Short names: ``hc`` (source), ``hch`` (hurdle), ``hca`` (ascending ramp), ``hcu`` (upstairs)::
 
     from ist import envs
     env = envs.make("hch", d=2.2, h=0.3)                   # or gymnasium.make("ist/HalfCheetahHurdle-v0", d=2.2, h=0.3)
     envs.validate_geometry("hcu", h=0.7)                   # ValueError: hcu: h must be in (0, 0.6] m, got 0.7
+
+Bodies. ``body`` (:mod:`ist.bodies`; ``make(name, body="walker2d")``) puts the same obstacles around
+Walker2d-v5 instead of the cheetah: the same geometry and success lines, each body's own start
+height, healthy rule (Walker2d's episode ends when it falls, as its source env's does), velocity
+clip and step reward (:class:`ist.bodies.Body`). Everything below is the cheetah's, the default;
+Walker2d's ids are ``ist/Walker2dHurdle-v0``, ``ist/Walker2dAscending-v0``, ``ist/Walker2dUpstairs-v0``
+(registered cap 1000 steps of 0.008 s). The family names ``hch``, ``hca``, ``hcu`` are the paper's
+and name the family on either body.
 
 Models. Every model is generated in code on the cheetah of :mod:`ist.source` (the stock
 ``half_cheetah.xml`` that Gymnasium ships, its deprecated ``settotalmass="14"`` replaced by the
@@ -86,6 +94,7 @@ import xml.etree.ElementTree as ET
 from typing import Any
 
 from ist import source  # first: it sets up MUJOCO_GL before mujoco is imported
+from ist.bodies import BODIES, DEFAULT_BODY, Body, get_body
 from ist.source import SOURCE_OBS_DIM
 from ist.geometry import (BOUNDS, CHOICES, DEFAULT_GEOMETRY, ENV_NAMES, HCA_LAYOUTS,  # noqa: E402,F401
                           HURDLE_THICKNESS, SLAB_MIN_SLOPE, hurdle_x, validate_geometry)
@@ -95,20 +104,22 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 from gymnasium import utils  # noqa: E402
 from gymnasium.envs.mujoco.half_cheetah_v5 import HalfCheetahEnv  # noqa: E402
+from gymnasium.envs.mujoco.walker2d_v5 import Walker2dEnv  # noqa: E402
 from gymnasium.spaces import Box  # noqa: E402
 
 __all__ = [
     "SOURCE_OBS_DIM", "TASK_FEATURES", "TASK_OBS_DIM", "TARGET_OBS_DIM", "ENV_NAMES", "ENV_IDS",
     "DEFAULT_GEOMETRY", "DEFAULT_MAX_STEPS", "SKILL_OBS", "validate_geometry", "make", "model_xml", "hurdle_x",
     "ramp_top_x", "ramp_success_x", "HCA_LAYOUTS", "hca_foot_x", "hca_success_x", "slab_ground_height",
-    "skill_observation",
+    "skill_observation", "target_id",
     "HalfCheetahHurdleEnv", "HalfCheetahAscendingEnv", "HalfCheetahUpstairsEnv",
+    "Walker2dHurdleEnv", "Walker2dAscendingEnv", "Walker2dUpstairsEnv",
 ]
 
 TASK_FEATURES = ("x", "dx_obstacle", "obstacle_height", "height_above_ground")
 TASK_OBS_DIM = len(TASK_FEATURES)
 TARGET_OBS_DIM = SOURCE_OBS_DIM + TASK_OBS_DIM
-TORSO_START_Z = 0.7  # the torso's initial height in the cheetah model (qpos[1] = z - 0.7)
+TORSO_START_Z = BODIES[DEFAULT_BODY].torso_start_z  # the cheetah's torso starts 0.7 m high (qpos[1] = z - 0.7)
 SKILL_OBS = ("terrain", "world")  # what the skills see of the torso height: see skill_observation
 ENV_IDS = {
     "hc": "HalfCheetah-v5",
@@ -119,13 +130,13 @@ ENV_IDS = {
 _MAKE_KEYWORDS = ("max_steps", "render_mode", "width", "height")
 DEFAULT_MAX_STEPS = 500  # the target envs' registered episode cap (the authors' code; PSS used 1000)
 
-PITCH_RANGE = (-2.85, 3.0)
+PITCH_RANGE = BODIES[DEFAULT_BODY].pitch_range  # the cheetah's "not flipped"
 SUCCESS_BONUS = {"hch": 500.0, "hca": 1500.0, "hcu": 1500.0}
 RAMP_FOOT_X = 5.0
 RAMP_TOP_HEIGHT = 2.0  # the ramp rises this high, then a platform: well above the success line at every slope
 HCA_SUCCESS_RISE = 1.0  # success: torso this far above its start height (the authors' qpos[1] > 1)
-STANDING_DROP = 0.132  # a HalfCheetah standing on flat ground settles with its torso this far below its start
-RAMP_SUCCESS_GROUND = HCA_SUCCESS_RISE + STANDING_DROP  # ground height where a standing torso reaches success
+STANDING_DROP = BODIES[DEFAULT_BODY].standing_drop  # a standing cheetah's torso settles this far below its start
+RAMP_SUCCESS_GROUND = HCA_SUCCESS_RISE + STANDING_DROP  # ground height where a standing cheetah's torso succeeds
 PLATFORM_LENGTH = 20.0
 # the authors' HCA model (layout slab): the slab's centre, half length along the slope and half thickness, and
 # the box under its far end (centre x, half length, height; it stands on the floor)
@@ -145,9 +156,14 @@ def ramp_top_x(u: float) -> float:
     return RAMP_FOOT_X + RAMP_TOP_HEIGHT / math.tan(math.radians(u))
 
 
-def ramp_success_x(u: float) -> float:
-    """x on HCA's ramp where a standing cheetah's torso is 1 m above its start (ground 1.13 m high)."""
-    return RAMP_FOOT_X + RAMP_SUCCESS_GROUND / math.tan(math.radians(u))
+def success_ground(body: str = DEFAULT_BODY) -> float:
+    """Ground height (m) where ``body``'s standing torso is 1 m above its start: 1.13 (cheetah), 1.04 (Walker2d)."""
+    return HCA_SUCCESS_RISE + get_body(body).standing_drop
+
+
+def ramp_success_x(u: float, body: str = DEFAULT_BODY) -> float:
+    """x on HCA's ramp where a standing torso is 1 m above its start (the cheetah's: ground 1.13 m high)."""
+    return RAMP_FOOT_X + success_ground(body) / math.tan(math.radians(u))
 
 
 def _slab_corners(u: float) -> list[tuple[float, float]]:
@@ -194,12 +210,12 @@ def hca_foot_x(u: float, layout: str = "ramp") -> float:
     return x0 if z0 >= 0.0 else _slab_face_x(u, 0.0)
 
 
-def hca_success_x(u: float, layout: str = "ramp") -> float:
-    """x on HCA where the ground is 1.13 m high, so a standing torso is 1 m above its start (success)."""
+def hca_success_x(u: float, layout: str = "ramp", body: str = DEFAULT_BODY) -> float:
+    """x on HCA where a standing torso is 1 m above its start (success): the cheetah's ground 1.13 m high."""
     if layout == "ramp":
-        return ramp_success_x(u)
+        return ramp_success_x(u, body)
     _check_layout(layout)
-    return _slab_face_x(u, RAMP_SUCCESS_GROUND)
+    return _slab_face_x(u, success_ground(body))
 
 
 def _check_layout(layout: str) -> None:
@@ -243,15 +259,15 @@ def _finish_site(parent: ET.Element, x: float, z: float = 0.0) -> None:
                                    "size": _f(0.01, TRACK_HALF_WIDTH, 0.75), "rgba": _FINISH_RGBA})
 
 
-def model_xml(name: str, **geometry: Any) -> str:
-    """The MJCF text of env ``name`` at ``geometry`` (``hc``: the plain cheetah of :mod:`ist.source`)."""
+def model_xml(name: str, body: str = DEFAULT_BODY, **geometry: Any) -> str:
+    """The MJCF text of env ``name`` at ``geometry`` on ``body`` (``hc``: the plain body of :mod:`ist.source`)."""
     g = validate_geometry(name, **geometry)
     if name == "hc":
-        return source.cheetah_xml("hc")
-    return source.cheetah_xml(name, lambda world: _add_obstacles(world, name, g))
+        return source.body_xml(body, "hc")
+    return source.body_xml(body, name, lambda world: _add_obstacles(world, name, g, body))
 
 
-def _add_obstacles(world: ET.Element, name: str, g: dict[str, Any]) -> None:
+def _add_obstacles(world: ET.Element, name: str, g: dict[str, Any], body: str = DEFAULT_BODY) -> None:
     w = TRACK_HALF_WIDTH
     if name == "hch":
         (x0, x1, h), = _obstacles(name, g)
@@ -263,7 +279,7 @@ def _add_obstacles(world: ET.Element, name: str, g: dict[str, Any]) -> None:
         _box(world, "slab", (SLAB_CENTRE_X, 0.0, 0.0), (SLAB_HALF_LENGTH, w, SLAB_HALF_THICKNESS), quat)
         _box(world, "slab_box", (SLAB_BOX_X, 0.0, SLAB_BOX_HEIGHT / 2),
              (SLAB_BOX_HALF_LENGTH, w, SLAB_BOX_HEIGHT / 2))
-        _finish_site(world, hca_success_x(g["u"], "slab"), RAMP_SUCCESS_GROUND)
+        _finish_site(world, hca_success_x(g["u"], "slab", body), success_ground(body))
     elif name == "hca":
         u = math.radians(g["u"])
         length = RAMP_TOP_HEIGHT / math.sin(u)  # along the slope, foot to top edge
@@ -276,20 +292,29 @@ def _add_obstacles(world: ET.Element, name: str, g: dict[str, Any]) -> None:
         x_top = ramp_top_x(g["u"])
         _box(world, "platform", (x_top + PLATFORM_LENGTH / 2, 0.0, RAMP_TOP_HEIGHT / 2),
              (PLATFORM_LENGTH / 2, w, RAMP_TOP_HEIGHT / 2))
-        _finish_site(world, ramp_success_x(g["u"]), RAMP_SUCCESS_GROUND)  # where a standing torso succeeds
+        _finish_site(world, ramp_success_x(g["u"], body), success_ground(body))  # where a standing torso succeeds
     elif name == "hcu":
         for i, (x0, x1, top) in enumerate(_obstacles(name, g)):
             _box(world, f"step{i}", (0.5 * (x0 + x1), 0.0, top / 2), (0.5 * (x1 - x0), w, top / 2))
         _finish_site(world, HCU_SUCCESS_X)
 
 
-def model_path(name: str, **geometry: Any) -> str:
-    """Path of the cached MJCF file of env ``name`` at ``geometry`` (written atomically once)."""
-    return source.cached_model_path(name, model_xml(name, **geometry))
+def model_path(name: str, body: str = DEFAULT_BODY, **geometry: Any) -> str:
+    """Path of the cached MJCF file of env ``name`` at ``geometry`` on ``body`` (written atomically once)."""
+    stem = name if body == DEFAULT_BODY else f"{get_body(body).model_prefix}-{name}"
+    return source.cached_model_path(stem, model_xml(name, body, **geometry))
+
+
+def target_id(family: str, body: str = DEFAULT_BODY) -> str:
+    """The Gymnasium id of target ``family`` on ``body`` (``ENV_IDS`` holds the cheetah's)."""
+    ids = get_body(body).target_ids
+    if family not in ids:
+        raise ValueError(f"target family must be one of {', '.join(ids)}, got {family!r}")
+    return ids[family]
 
 
 # --------------------------------------------------------------------------- skills' view
-def skill_observation(obs: np.ndarray, mode: str = "terrain") -> np.ndarray:
+def skill_observation(obs: np.ndarray, mode: str = "terrain", body: str = DEFAULT_BODY) -> np.ndarray:
     """The source observation (17 floats) a skill sees on a target env's observation ``obs``.
 
     ``world``: the first 17 floats as they are (the authors'): ``obs[0] = qpos[1]``, the torso's
@@ -297,45 +322,52 @@ def skill_observation(obs: np.ndarray, mode: str = "terrain") -> np.ndarray:
     stairs, far outside any state of the flat ground the skills learned on. ``terrain``: the
     same, with ``obs[0]`` the torso's height above the ground beneath it, minus the start height
     (``height_above_ground - 0.7``), which on flat ground is exactly ``qpos[1]``: the skills see the
-    ground they stand on the way they knew it. Works on one observation or a batch (last axis).
+    ground they stand on the way they knew it. On Walker2d, whose ``qpos[1]`` is the height itself,
+    ``obs[0]`` is ``height_above_ground``. Works on one observation or a batch (last axis).
     """
     if mode not in SKILL_OBS:
         raise ValueError(f"transfer.skill_obs must be one of {', '.join(SKILL_OBS)}, got {mode!r}")
     obs = np.asarray(obs)
     out = np.array(obs[..., :SOURCE_OBS_DIM], dtype=np.float64)
     if mode == "terrain":
-        out[..., 0] = obs[..., SOURCE_OBS_DIM + TASK_FEATURES.index("height_above_ground")] - TORSO_START_Z
+        out[..., 0] = get_body(body).flat_rootz(obs[..., SOURCE_OBS_DIM + TASK_FEATURES.index("height_above_ground")])
     return out
 
 
 # --------------------------------------------------------------------------- envs
-class _TargetEnv(HalfCheetahEnv):
-    """HalfCheetah-v5 on a generated track with one family of obstacles (see the module doc)."""
+class _TargetEnv:
+    """A body's Gymnasium env on a generated track with one family of obstacles (see the module doc).
+
+    A mixin: each concrete env is ``(family task, body's Gymnasium env)``, e.g.
+    ``HalfCheetahHurdleEnv(_Hurdle, HalfCheetahEnv)``; ``body`` is its :class:`ist.bodies.Body`.
+    """
 
     family: str = ""
+    body: Body = BODIES[DEFAULT_BODY]
 
     def __init__(self, geometry: dict[str, Any], max_steps: int | None = None, **kwargs: Any):
+        env_id = self.body.target_ids[self.family]
         if max_steps is not None:
             # gymnasium.make adds the registered TimeLimit after building the env, out of its reach:
             # a limit of the env's own would disagree with env.spec.max_episode_steps.
             raise ValueError(
                 f"{self.family}: the time limit is Gymnasium's TimeLimit (env.spec.max_episode_steps, default "
-                f"{DEFAULT_MAX_STEPS}): use ist.envs.make({self.family!r}, max_steps={max_steps!r}) or "
-                f"gymnasium.make({ENV_IDS[self.family]!r}, max_episode_steps={max_steps!r})")
+                f"{self.body.target_max_steps}): use ist.envs.make({self.family!r}, max_steps={max_steps!r}) or "
+                f"gymnasium.make({env_id!r}, max_episode_steps={max_steps!r})")
         self.geometry = validate_geometry(self.family, **geometry)
         self._obstacle_list = _obstacles(self.family, self.geometry)
         self._bonus = SUCCESS_BONUS[self.family]
         if "xml_file" in kwargs:
             raise ValueError(f"{self.family}: xml_file is generated from the geometry; do not pass it")
         if kwargs.get("camera_name") is None and kwargs.get("camera_id") is None:
-            kwargs["camera_name"] = "track"  # the model's camera that follows the cheetah
-        super().__init__(xml_file=model_path(self.family, **self.geometry), **kwargs)
+            kwargs["camera_name"] = "track"  # the model's camera that follows the body
+        super().__init__(xml_file=model_path(self.family, self.body.name, **self.geometry), **kwargs)
         utils.EzPickle.__init__(self, **self.geometry, **kwargs)
         self.observation_space = Box(low=-np.inf, high=np.inf, shape=(TARGET_OBS_DIM,), dtype=np.float64)
         self.observation_structure = {**self.observation_structure, "task": TASK_OBS_DIM}
         torso = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, "torso")
         self._torso_z0 = float(self.model.body_pos[torso][2])
-        assert self._torso_z0 == TORSO_START_Z, "the stock cheetah starts with its torso 0.7 m high"
+        assert self._torso_z0 == self.body.torso_start_z, f"the stock {self.body.label}'s torso start height"
 
     # terrain ----------------------------------------------------------------
     def ground_height(self, x: float) -> float:
@@ -346,7 +378,7 @@ class _TargetEnv(HalfCheetahEnv):
         return 0.0
 
     def scene_extent(self) -> tuple[float, float, float]:
-        """(x_lo, x_hi, z_top) a camera should frame to show the cheetah and the task."""
+        """(x_lo, x_hi, z_top) a camera should frame to show the body and the task."""
         raise NotImplementedError
 
     def _task_features(self) -> tuple[float, float, float, float]:
@@ -356,16 +388,21 @@ class _TargetEnv(HalfCheetahEnv):
             if x < ob[1]:
                 nxt = ob
                 break
-        z = self._torso_z0 + float(self.data.qpos[1])
+        z = self.body.torso_z(float(self.data.qpos[1]))
         return x, nxt[0] - x, nxt[2], z - self.ground_height(x)
 
     def _get_obs(self) -> np.ndarray:
         qpos, qvel = self.data.qpos, self.data.qvel
+        if self.body.qvel_clip is not None:  # as the body's source env observes it
+            qvel = np.clip(qvel, -self.body.qvel_clip, self.body.qvel_clip)
         return np.concatenate((qpos[1:], qvel, self._task_features()))
 
     # task -------------------------------------------------------------------
     def _not_flipped(self) -> bool:
-        return PITCH_RANGE[0] < float(self.data.qpos[2]) < PITCH_RANGE[1]
+        """The body's healthy rule (:meth:`ist.bodies.Body.healthy`): the cheetah's "not flipped"."""
+        x = float(self.data.qpos[0])
+        height = self.body.torso_z(float(self.data.qpos[1])) - self.ground_height(x)
+        return self.body.healthy(float(self.data.qpos[2]), height)
 
     def _reached(self) -> bool:
         raise NotImplementedError
@@ -380,21 +417,27 @@ class _TargetEnv(HalfCheetahEnv):
         x_velocity = (x_after - x_before) / self.dt
         ctrl_cost = self.control_cost(action)
         shaping = self._shaping()
-        success = bool(self._reached() and self._not_flipped())
-        reward = x_velocity - ctrl_cost - 1.0 + shaping + (self._bonus if success else 0.0)
+        healthy = self._not_flipped()
+        success = bool(self._reached() and healthy)
+        # Walker2d's healthy reward is paid while it stands (its source env's rule); the cheetah's -1 every step
+        step_reward = self.body.step_reward if healthy or not self.body.terminate_unhealthy else 0.0
+        reward = x_velocity - ctrl_cost + step_reward + shaping + (self._bonus if success else 0.0)
+        terminated = success or (self.body.terminate_unhealthy and not healthy)
         truncated = False  # the registered TimeLimit truncates (see the module doc)
         info = {"x_position": x_after, "x_velocity": x_velocity, "reward_forward": x_velocity,
                 "reward_ctrl": -ctrl_cost, "reward_shaping": shaping, "success": success}
+        if self.body.terminate_unhealthy:
+            info["healthy"] = healthy
         if self.render_mode == "human":
             self.render()
-        return self._get_obs(), float(reward), success, truncated, info
+        return self._get_obs(), float(reward), bool(terminated), truncated, info
 
     def _get_reset_info(self) -> dict[str, Any]:
         return {"x_position": float(self.data.qpos[0]), "success": False}
 
 
-class HalfCheetahHurdleEnv(_TargetEnv):
-    """HCH: one hurdle of height ``h`` m; success when the torso passes x > ``d`` m, not flipped."""
+class _Hurdle(_TargetEnv):
+    """HCH: one hurdle of height ``h`` m; success when the torso passes x > ``d`` m, healthy."""
 
     family = "hch"
 
@@ -409,7 +452,7 @@ class HalfCheetahHurdleEnv(_TargetEnv):
         return -1.2, self._d + 0.6, self.geometry["h"]
 
 
-class HalfCheetahAscendingEnv(_TargetEnv):
+class _Ascending(_TargetEnv):
     """HCA: a ramp of slope ``u`` degrees rising to 2 m (``layout="slab"``: the authors' 14 m slab at that
     slope); success when the torso is 1 m above its start."""
 
@@ -431,17 +474,18 @@ class HalfCheetahAscendingEnv(_TargetEnv):
         return RAMP_TOP_HEIGHT if x <= self._x_top + PLATFORM_LENGTH else 0.0
 
     def _reached(self) -> bool:
-        return float(self.data.qpos[1]) >= HCA_SUCCESS_RISE  # torso 1 m above its initial height
+        return self.body.rise(float(self.data.qpos[1])) >= HCA_SUCCESS_RISE  # torso 1 m above its initial height
 
     def _shaping(self) -> float:
-        return float(self.data.qpos[1])
+        return self.body.rise(float(self.data.qpos[1]))
 
     def scene_extent(self) -> tuple[float, float, float]:
         # the foot of the ramp and the climb up to just past the success line
-        return -1.2, hca_success_x(self.geometry["u"], self.layout) + 1.5, RAMP_SUCCESS_GROUND + 0.3
+        return (-1.2, hca_success_x(self.geometry["u"], self.layout, self.body.name) + 1.5,
+                success_ground(self.body.name) + 0.3)
 
 
-class HalfCheetahUpstairsEnv(_TargetEnv):
+class _Upstairs(_TargetEnv):
     """HCU: three 2 m steps of rise ``h`` m on x in [1, 7]; success when the torso passes x > 6."""
 
     family = "hcu"
@@ -453,27 +497,62 @@ class HalfCheetahUpstairsEnv(_TargetEnv):
         return float(self.data.qpos[0]) > HCU_SUCCESS_X
 
     def _shaping(self) -> float:
-        return float(self.data.qpos[1]) - 0.5 * float(self.data.qpos[2])
+        return self.body.rise(float(self.data.qpos[1])) - 0.5 * float(self.data.qpos[2])
 
     def scene_extent(self) -> tuple[float, float, float]:
         return -1.2, 7.6, 3 * self.geometry["h"]
 
 
-_CLASSES = {"hch": HalfCheetahHurdleEnv, "hca": HalfCheetahAscendingEnv, "hcu": HalfCheetahUpstairsEnv}
-
-for _name, _cls in _CLASSES.items():
-    if ENV_IDS[_name] not in gymnasium.registry:
-        gymnasium.register(id=ENV_IDS[_name], entry_point=f"{__name__}:{_cls.__name__}",
-                           max_episode_steps=DEFAULT_MAX_STEPS)
+class HalfCheetahHurdleEnv(_Hurdle, HalfCheetahEnv):
+    """HCH on HalfCheetah: one hurdle of height ``h`` m; success when the torso passes x > ``d`` m, not flipped."""
 
 
-def make(name: str, **kwargs: Any) -> gymnasium.Env:
-    """Build env ``name`` (one of ``ENV_NAMES``) through ``gymnasium.make``.
+class HalfCheetahAscendingEnv(_Ascending, HalfCheetahEnv):
+    """HCA on HalfCheetah: success when the torso is 1 m above its start (``qpos[1] >= 1``)."""
+
+
+class HalfCheetahUpstairsEnv(_Upstairs, HalfCheetahEnv):
+    """HCU on HalfCheetah: three steps of rise ``h``; success when the torso passes x > 6."""
+
+
+class Walker2dHurdleEnv(_Hurdle, Walker2dEnv):
+    """HCH on Walker2d: success when the torso passes x > ``d`` m, healthy; the episode ends when it falls."""
+
+    body = BODIES["walker2d"]
+
+
+class Walker2dAscendingEnv(_Ascending, Walker2dEnv):
+    """HCA on Walker2d: success when the torso is 1 m above its start (``qpos[1] >= 2.25``)."""
+
+    body = BODIES["walker2d"]
+
+
+class Walker2dUpstairsEnv(_Upstairs, Walker2dEnv):
+    """HCU on Walker2d: success when the torso passes x > 6, healthy; the episode ends when it falls."""
+
+    body = BODIES["walker2d"]
+
+
+_CLASSES = {
+    "halfcheetah": {"hch": HalfCheetahHurdleEnv, "hca": HalfCheetahAscendingEnv, "hcu": HalfCheetahUpstairsEnv},
+    "walker2d": {"hch": Walker2dHurdleEnv, "hca": Walker2dAscendingEnv, "hcu": Walker2dUpstairsEnv},
+}
+
+for _body, _classes in _CLASSES.items():
+    for _name, _cls in _classes.items():
+        _id = BODIES[_body].target_ids[_name]
+        if _id not in gymnasium.registry:
+            gymnasium.register(id=_id, entry_point=f"{__name__}:{_cls.__name__}",
+                               max_episode_steps=BODIES[_body].target_max_steps)
+
+
+def make(name: str, body: str = DEFAULT_BODY, **kwargs: Any) -> gymnasium.Env:
+    """Build env ``name`` (one of ``ENV_NAMES``) on ``body`` (:mod:`ist.bodies`) through ``gymnasium.make``.
 
     Keywords: the geometry (hch: d, h; hca: u, layout; hcu: h; hc: none) and ``max_steps``,
     ``render_mode``, ``width``, ``height``. Target envs render from the model's tracking
     camera. ``hc`` is HalfCheetah-v5 on the generated (identical, warning-free) cheetah model.
-    ``max_steps`` (default: the registered cap, 500 for the targets, 1000 for ``hc``) is the
+    ``max_steps`` (default: the registered cap, 500 for the cheetah's targets, 1000 for Walker2d's and for ``hc``) is the
     episode's one time limit, Gymnasium's TimeLimit, so ``env.spec.max_episode_steps`` equals it.
 
     Raises:
@@ -481,6 +560,7 @@ def make(name: str, **kwargs: Any) -> gymnasium.Env:
     """
     if name not in ENV_NAMES:
         raise ValueError(f"env name must be one of {list(ENV_NAMES)}, got {name!r}")
+    b = get_body(body)
     allowed = set(BOUNDS.get(name, {})) | set(CHOICES.get(name, {})) | set(_MAKE_KEYWORDS)
     unknown = sorted(set(kwargs) - allowed)
     if unknown:
@@ -493,6 +573,6 @@ def make(name: str, **kwargs: Any) -> gymnasium.Env:
         raise ValueError(f"{name}: max_steps must be a positive integer, got {max_steps!r}")
     # max_steps is the registered TimeLimit's max_episode_steps: the one limit, which env.spec reports
     if name == "hc":
-        return source.make_source(max_steps, **extra)
-    return gymnasium.make(ENV_IDS[name], max_episode_steps=DEFAULT_MAX_STEPS if max_steps is None else int(max_steps),
-                          **geometry, **extra)
+        return source.make_source(max_steps, body, **extra)
+    return gymnasium.make(b.target_ids[name], max_episode_steps=b.target_max_steps if max_steps is None
+                          else int(max_steps), **geometry, **extra)

@@ -15,6 +15,7 @@ from typing import Any, Callable
 
 import yaml
 
+from ist.bodies import BODIES, BODY_NAMES, DEFAULT_BODY
 from ist.geometry import HCA_LAYOUTS, validate_geometry  # envs.hca.layout: the first is the default
 from ist.methods import ALL_METHODS as _ALL_METHODS
 from ist.methods import EXTRA_METHODS as _EXTRA_METHODS
@@ -195,37 +196,28 @@ def _level_names(key: str, v: Any) -> list[str]:
 
 def _ray_address(key: str, v: Any) -> str | None:
     """null (a fresh local Ray), ``auto`` (the cluster ``ray start`` made on this machine) or ``HOST:PORT``."""
-    if v is None or v == "auto":
-        return v
     host, _, port = v.rpartition(":") if isinstance(v, str) else ("", "", "")
-    if host and not any(c.isspace() for c in host) and port.isdigit() and 1 <= int(port) <= 65535:
+    if v is None or v == "auto" or (host and not any(c.isspace() for c in host) and port.isdigit()
+                                    and 1 <= int(port) <= 65535):
         return v
     raise ParamError(f"{key} must be null (start a local Ray), auto (join the cluster on this machine) "
                      f"or HOST:PORT (a cluster's head), got {v!r}")
 
 
 def _num_cpus(key: str, v: Any) -> int | str:
-    if v == "auto":
-        return v
-    if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+    if v != "auto" and (isinstance(v, bool) or not isinstance(v, int) or v < 1):
         raise ParamError(f"{key} must be 'auto' or an integer >= 1 (the CPUs Ray reserves for a shard), got {v!r}")
     return v
 
 
 def _object_store_memory(key: str, v: Any) -> int | None:
-    if v is None:
-        return v
-    if isinstance(v, bool) or not isinstance(v, int) or v < RAY_MIN_OBJECT_STORE:
+    if v is not None and (isinstance(v, bool) or not isinstance(v, int) or v < RAY_MIN_OBJECT_STORE):
         raise ParamError(f"{key} must be null (Ray's default) or an integer >= {RAY_MIN_OBJECT_STORE} (bytes), "
                          f"got {v!r}")
     return v
 
 
-SCHEMA: dict[str, Any] = {
-    "seed": _int(0),
-    "device": _choice("auto", "cpu", "cuda"),
-    "compile": _bool,
-    "pretrain": {
+PRETRAIN_SCHEMA: dict[str, Any] = {  # DIAYN's keys, for every body (pretrain, pretrain_walker2d)
         "source": _choice(*SOURCES),
         "n_skills": _int(2),
         "steps": _int(1),
@@ -247,7 +239,15 @@ SCHEMA: dict[str, Any] = {
         "eval_episodes": _int(1),
         "checkpoint_every": _int(1),
         "gifs": _bool,
-    },
+}
+SCHEMA: dict[str, Any] = {
+    "seed": _int(0),
+    "device": _choice("auto", "cpu", "cuda"),
+    "compile": _bool,
+    "body": _choice(*BODY_NAMES),  # ist.bodies: the body every stage after pretraining works on
+    "pretrain": PRETRAIN_SCHEMA,
+    # Walker2d's DIAYN (stage pretrain_diayn_walker2d): the same keys; only source: diayn (the authors' are the cheetah's)
+    "pretrain_walker2d": {**PRETRAIN_SCHEMA, "source": _choice("diayn")},
     "collect": {
         "L": _int(1),
         "T": _int(1),
@@ -308,7 +308,8 @@ SCHEMA: dict[str, Any] = {
 #: A study's own params file (``study/params.yaml``, ist.study.Study.params): everything its units train
 #: with, apart from params.yaml so that no experiment on the default pipeline moves a study. It holds
 #: these groups of SCHEMA at the values its units ran at, and the study's own group.
-STUDY_GROUPS = ("seed", "device", "compile", "transfer", "envs")
+STUDY_GROUPS = ("seed", "device", "compile", "body", "transfer", "envs")
+OPTIONAL_TOP = {"body": DEFAULT_BODY}  # top-level keys a file may leave out (a study's from before bodies)
 class Optional:
     """A key a section may leave out: its rule, and the value a missing key takes (``_check_section``)."""
 
@@ -402,8 +403,12 @@ def _check_section(prefix: str, schema: dict, values: Any) -> dict:
 FAMILY_KEYS = {"hca": ("layout",)}  # keys of envs.<family> besides levels
 
 
-def _check_envs(values: Any) -> dict:
-    """``envs``: each family's levels, checked by :func:`ist.geometry.validate_geometry`.
+def _check_envs(values: Any, body: str = DEFAULT_BODY) -> dict:
+    """``envs``: each family's levels on ``body``, checked by :func:`ist.geometry.validate_geometry`.
+
+    ``envs.<family>`` gives the levels; ``envs.<body>.<family>`` (``envs.walker2d.hch``), where present, gives
+    that body's own. A file for one body only (a study's) needs no such block. The normalised form holds
+    the families of ``body`` alone, so checking it again with the same body gives it back.
 
     ``envs.hca.layout`` (``ramp``, the default, or ``slab``) is every HCA level's layout unless the level
     names its own; it is folded into each level's geometry, where a slab level keeps ``layout: slab``
@@ -413,33 +418,41 @@ def _check_envs(values: Any) -> dict:
 
     if not isinstance(values, dict):
         raise ParamError(f"envs must map each of {', '.join(FAMILIES)} to {{levels: [...]}}, got {values!r}")
+    blocks = {b: values[b] for b in BODY_NAMES if b in values}
+    for b, block in blocks.items():  # each body's own block is checked whichever body runs
+        if b == DEFAULT_BODY or not isinstance(block, dict) or _check_envs(block, b) is None:
+            raise ParamError(f"envs.{b} must map each of {', '.join(FAMILIES)} to {{levels: [...]}} (the levels of body "
+                             f"{b}; the cheetah's are envs.<family>), got {block!r}")
+    prefix = f"envs.{body}" if body in blocks else "envs"
+    values = blocks[body] if body in blocks else {f: v for f, v in values.items() if f not in BODY_NAMES}
     out = {}
     for fam, spec in values.items():
         if fam not in FAMILIES:
-            raise ParamError(f"envs.{fam} is not a target family; allowed: {', '.join(FAMILIES)}")
+            raise ParamError(f"{prefix}.{fam} is not a target family; allowed: {', '.join(FAMILIES)}"
+                             + ("" if prefix != "envs" else f" (and a body's own block: {', '.join(BODY_NAMES[1:])})"))
         keys = ("levels",) + FAMILY_KEYS.get(fam, ())
         if isinstance(spec, dict):
             for key in spec:
                 if key not in keys:
-                    raise ParamError(f"envs.{fam}.{key} is not a known key; allowed under envs.{fam}: {', '.join(keys)}")
+                    raise ParamError(f"{prefix}.{fam}.{key} is not a known key; allowed under {prefix}.{fam}: {', '.join(keys)}")
         levels = spec.get("levels") if isinstance(spec, dict) else None
         if not isinstance(levels, list) or not levels:
-            raise ParamError(f"envs.{fam} must be {{levels: [geometry, ...]}} with at least one level, got {spec!r}")
+            raise ParamError(f"{prefix}.{fam} must be {{levels: [geometry, ...]}} with at least one level, got {spec!r}")
         defaults = {}
         if "layout" in spec:
-            defaults["layout"] = _choice(*HCA_LAYOUTS)(f"envs.{fam}.layout", spec["layout"])
+            defaults["layout"] = _choice(*HCA_LAYOUTS)(f"{prefix}.{fam}.layout", spec["layout"])
         checked = []
         for i, geom in enumerate(levels):
             if not isinstance(geom, dict):
-                raise ParamError(f"envs.{fam}.levels[{i}] must be a mapping of geometry keywords, got {geom!r}")
+                raise ParamError(f"{prefix}.{fam}.levels[{i}] must be a mapping of geometry keywords, got {geom!r}")
             try:
                 checked.append(validate_geometry(fam, **{**defaults, **geom}))
             except (TypeError, ValueError) as e:
-                raise ParamError(f"envs.{fam}.levels[{i}]: {e}") from None
+                raise ParamError(f"{prefix}.{fam}.levels[{i}]: {e}") from None
         out[fam] = {"levels": checked}
     for fam in FAMILIES:
         if fam not in out:
-            raise ParamError(f"envs is missing envs.{fam}")
+            raise ParamError(f"{prefix} is missing {prefix}.{fam}")
     return out
 
 
@@ -454,24 +467,29 @@ def validate(params: dict, schema: dict[str, Any] | None = None, what: str = "pa
         raise ParamError(f"{what} must be a mapping, got {type(params).__name__}")
     params = copy.deepcopy(params)
     out: dict[str, Any] = {}
+    body = schema["body"]("body", params["body"]) if "body" in params and "body" in schema else DEFAULT_BODY
     for key, v in params.items():
         if key not in schema:
             raise ParamError(f"{key} is not a known top-level key of {what}; allowed: {', '.join(schema)}")
         rule = schema[key]
         if key == "envs":
-            out[key] = _check_envs(v)
+            out[key] = _check_envs(v, body)
         elif isinstance(rule, dict):
             out[key] = _check_section(key, rule, v)
         else:
             out[key] = rule(key, v)
-    missing = [k for k in schema if k not in params]
+    missing = [k for k in schema if k not in params and k not in OPTIONAL_TOP]
     if missing:
         raise ParamError(f"{what} is missing {', '.join(missing)}")
-    if "ica" in out and isinstance(out["ica"]["n_components"], int) and out["ica"]["n_components"] > out["pretrain"]["n_skills"]:
-        raise ParamError(
-            f"ica.n_components must be 'auto' or an integer in [1, pretrain.n_skills={out['pretrain']['n_skills']}], "
-            f"got {out['ica']['n_components']}"
-        )
+    for k, default in OPTIONAL_TOP.items():
+        if k in schema:
+            out.setdefault(k, default)
+    if "ica" in out:
+        group = BODIES[body].pretrain_group
+        n_skills = out[group]["n_skills"]
+        if isinstance(out["ica"]["n_components"], int) and out["ica"]["n_components"] > n_skills:
+            raise ParamError(f"ica.n_components must be 'auto' or an integer in [1, {group}.n_skills={n_skills}], "
+                             f"got {out['ica']['n_components']}")
     _check_across(out)
     return out
 
@@ -487,8 +505,14 @@ def _check_across(out: dict) -> None:
         if g["batch_size"] > g["buffer_size"]:
             raise ParamError(f"{group}.batch_size must be <= {group}.buffer_size={g['buffer_size']} "
                              f"(a batch is drawn from the buffer), got {g['batch_size']}")
+    body = out.get("body", DEFAULT_BODY)
     if "pretrain" in out:
         _check_pretrain(out["pretrain"])
+        _check_pretrain(out["pretrain_walker2d"], "pretrain_walker2d")
+        if out["pretrain"]["source"] == "authors" and not BODIES[body].authors_skills:
+            raise ParamError(f"pretrain.source: authors imports the authors' skills, which are HalfCheetah's alone: with "
+                             f"body: {body} use pretrain.source: diayn ({BODIES[body].pretrain_group}), or body: "
+                             f"{DEFAULT_BODY}")
         for m in out["transfer"]["methods"]:
             need = REGISTRY[m].source
             if need is not None and out["pretrain"]["source"] != need:
@@ -515,21 +539,21 @@ def _check_across(out: dict) -> None:
             f"{len(tp['seeds'])} seeds = {runs} runs a method, at least one run a shard), got {tp['shards']}")
 
 
-def _check_pretrain(pre: dict) -> None:
+def _check_pretrain(pre: dict, group: str = "pretrain") -> None:
     if pre["source"] == "authors":
         if pre["n_skills"] != 6:
-            raise ParamError(f"pretrain.n_skills must be 6 with pretrain.source: authors (their checkpoint holds six "
+            raise ParamError(f"{group}.n_skills must be 6 with {group}.source: authors (their checkpoint holds six "
                              f"skills), got {pre['n_skills']}")
         return  # imported, not trained: DIAYN's training keys do not apply
     if pre["steps"] <= pre["learning_starts"]:  # SAC updates once step > learning_starts
-        raise ParamError(f"pretrain.steps must be an integer > pretrain.learning_starts={pre['learning_starts']} "
+        raise ParamError(f"{group}.steps must be an integer > {group}.learning_starts={pre['learning_starts']} "
                          f"(DIAYN makes no update before that many steps), got {pre['steps']}")
     for m in pre["milestones"]:  # one at pretrain.steps is the final measurement itself
         if m > pre["steps"]:
-            raise ParamError(f"pretrain.milestones must not exceed pretrain.steps={pre['steps']} "
+            raise ParamError(f"{group}.milestones must not exceed {group}.steps={pre['steps']} "
                              f"(training ends there: the milestone would never be measured), got {m}")
         if m % pre["episode_steps"]:
-            raise ParamError(f"pretrain.milestones must be multiples of pretrain.episode_steps={pre['episode_steps']} "
+            raise ParamError(f"{group}.milestones must be multiples of {group}.episode_steps={pre['episode_steps']} "
                              f"(a milestone ends an episode), got {m}")
 
 

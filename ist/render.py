@@ -189,14 +189,14 @@ def _side_camera(x_lo: float, x_hi: float, z_mid: float, fovy: float, aspect: fl
 
 
 def render_scene(name: str, geometry: Mapping[str, float], width: int = 480, height: int = 270,
-                 seed: int = 0) -> np.ndarray:
-    """One offscreen frame of env ``name`` at ``geometry`` just after reset, from a fixed side
-    camera that frames the cheetah, the obstacle and (HCH, HCU) the finish line."""
+                 seed: int = 0, body: str = "halfcheetah") -> np.ndarray:
+    """One offscreen frame of env ``name`` at ``geometry`` on ``body`` just after reset, from a fixed side
+    camera that frames the body, the obstacle and (HCH, HCU) the finish line."""
     import mujoco
 
     from ist import envs
 
-    env = envs.make(name, **geometry)
+    env = envs.make(name, body=body, **geometry)
     try:
         env.reset(seed=seed)
         base = env.unwrapped
@@ -216,7 +216,7 @@ def render_scene(name: str, geometry: Mapping[str, float], width: int = 480, hei
 
 
 def env_gallery(levels: Mapping[str, Sequence[Mapping[str, float]]], path: str | os.PathLike,
-                width: int = 480, height: int = 270, dpi: int = 100) -> Path:
+                width: int = 480, height: int = 270, dpi: int = 100, body: str = "halfcheetah") -> Path:
     """Save a PNG grid with one frame of each target env at each level.
 
     Args:
@@ -225,6 +225,7 @@ def env_gallery(levels: Mapping[str, Sequence[Mapping[str, float]]], path: str |
             the dict's order, columns the list's; each panel is titled with its geometry.
         path: output PNG (written atomically).
         width, height: pixel size of each rendered panel.
+        body: the body standing at the start (:mod:`ist.bodies`).
     """
     import matplotlib
 
@@ -242,7 +243,7 @@ def env_gallery(levels: Mapping[str, Sequence[Mapping[str, float]]], path: str |
             ax = axes[r][c]
             ax.axis("off")
             if c < len(lv):
-                ax.imshow(render_scene(name, lv[c], width, height))
+                ax.imshow(render_scene(name, lv[c], width, height, body=body))
                 title = " ".join(f"{k}={v:g}" + ("°" if k == "u" else " m") for k, v in lv[c].items() if k != "layout")
                 title += f" {lv[c]['layout']}" if lv[c].get("layout", "ramp") != "ramp" else ""
                 ax.set_title(f"{name}: {title}", fontsize=10)
@@ -253,16 +254,18 @@ def env_gallery(levels: Mapping[str, Sequence[Mapping[str, float]]], path: str |
         plt.close(fig)
 
 
-def render_skill_gifs(agent, pre: dict, out_dir: str | os.PathLike, steps: int = 150, every: int = 2) -> list[Path]:
-    """One offscreen-rendered GIF per DIAYN skill (deterministic actions) of ``agent``, into
-    ``out_dir/skill_<z>.gif``; ``pre``: the ``pretrain`` params (``n_skills``, ``episode_steps``)."""
+def render_skill_gifs(agent, pre: dict, out_dir: str | os.PathLike, steps: int = 150, every: int = 2,
+                      body: str = "halfcheetah") -> list[Path]:
+    """One offscreen-rendered GIF per DIAYN skill (deterministic actions) of ``agent`` on ``body``, into
+    ``out_dir/skill_<z>.gif``; ``pre``: the body's pretrain params (``n_skills``, ``episode_steps``)."""
     from ist.diayn import SkillEnv
     from ist.source import make_source
 
     steps = min(steps, pre["episode_steps"])
     paths = []
     for z in range(pre["n_skills"]):
-        env = SkillEnv(make_source(steps, render_mode="rgb_array", width=320, height=240), pre["n_skills"], skill=z)
+        env = SkillEnv(make_source(steps, body, render_mode="rgb_array", width=320, height=240), pre["n_skills"],
+                       skill=z)
         frames = render_frames(env, policy=lambda o: agent.act(o, deterministic=True), steps=steps, every=every)
         paths.append(save_gif(frames, Path(out_dir) / f"skill_{z}.gif", fps=int(20 / every)))
     return paths

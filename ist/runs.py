@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from ist import executor, pipeline, transfer
+from ist.bodies import DEFAULT_BODY, body_of
 from ist.io import write_json, write_tsv
 from ist.methods import REGISTRY
 from ist.params import ParamError, level_name, target_levels
@@ -58,10 +59,17 @@ def method_jobs(method: str, params: dict, stage: str = "transfer",
     same checkpoint key), and every skill method's input bound its ``key_states_bound.json``
     (:func:`ist.transfer.state_bound_record` of the key states), the same bound, bit for bit, as the
     key states it was written from give.
+
+    On another body than the cheetah (``body``), PST and PSS read that body's DIAYN skills, every env is
+    built on it, and the checkpoint's key names it (the cheetah's keys are as before bodies existed).
     """
     tp = params["transfer"]
+    body = body_of(params)
     dirs = dict(DIRS.get(method, {}))
     upstream_file = UPSTREAM.get(method)
+    if body.name != DEFAULT_BODY and "diayn_dir" in dirs:  # the body's own primitive skills
+        dirs["diayn_dir"] = body.skills_dir
+        upstream_file = (Path(body.skills_dir) / "policy.pt", body.pretrain_stage)
     if inputs_dir is not None and REGISTRY[method].skills == "independent":
         dirs["skills_dir"] = str(inputs_dir)
         upstream_file = (Path(inputs_dir) / STUDY_SKILLS, STUDY_INPUTS_CMD)
@@ -74,6 +82,9 @@ def method_jobs(method: str, params: dict, stage: str = "transfer",
     kwargs: dict[str, Any] = {"device": params["device"], "compile": params["compile"]}
     if REGISTRY[method].skills == "zero":  # IST's |Z^| skills, every action 0: no skills to read, no inputs to bound
         kwargs["bias_skills"] = bias_skills(params)
+    keyed = [] if body.name == DEFAULT_BODY else [body.name]
+    if keyed:
+        kwargs["body"] = body.name
     if method in BOUNDED:  # the skills' input bound, from the key states S~ (picklable: it travels to Ray tasks)
         if inputs_dir is None:
             states = pipeline.require(*KEY_STATES)
@@ -84,7 +95,8 @@ def method_jobs(method: str, params: dict, stage: str = "transfer",
         upstream += hashlib.md5(states.read_bytes()).hexdigest()
     runs = plan(params)
     jobs = executor.shard_jobs(method, runs, tp, dirs=dirs, kwargs=kwargs,
-                               checkpoint=lambda part: pipeline.checkpoint_path(stage, method, part, tp, upstream))
+                               checkpoint=lambda part: pipeline.checkpoint_path(stage, method, part, tp, upstream,
+                                                                                *keyed))
     return runs, jobs
 
 
@@ -108,7 +120,8 @@ def write_run(run_dir: str | Path, method: str, family: str, geometry: dict, see
     run_dir = Path(run_dir)
     write_tsv(run_dir / "episodes.tsv", result["episodes"])
     write_tsv(run_dir / "eval.tsv", result["eval"], ["episode", "return", "length", "success"])
-    transfer.save_policy(run_dir / "policy.pt", result["policy"], method, family, geometry, result["max_steps"])
+    transfer.save_policy(run_dir / "policy.pt", result["policy"], method, family, geometry, result["max_steps"],
+                         result.get("body", DEFAULT_BODY))
     row = {"method": method, "family": family, "level": level_name(family, geometry), "seed": seed,
            "geometry": geometry, **{k: v for k, v in result.items() if k not in ("policy", "episodes", "eval")},
            **(record or {})}

@@ -1,4 +1,4 @@
-"""The source env ``hc``: HalfCheetah-v5 on the generated, warning-free cheetah model.
+"""The source env ``hc``: the body's own Gymnasium env (HalfCheetah-v5, Walker2d-v5) on its generated model.
 
 This module holds only what the source env needs, so that the DIAYN stage (which trains on
 ``hc`` alone) depends on it and not on the target envs of :mod:`ist.envs`: editing an
@@ -10,6 +10,9 @@ The stock ``half_cheetah.xml`` that Gymnasium ships has a deprecated ``settotalm
 the same masses and inertias as HalfCheetah-v5's (tested on the compiled arrays). Generated XML
 is cached in ``$IST_CACHE_DIR`` (default ``<tmp>/ist-mjcf-<uid>``) under its content hash,
 written atomically (temporary file + rename), so concurrent processes are safe.
+
+Every function takes the body (:mod:`ist.bodies`, default ``halfcheetah``): Walker2d's stock
+``walker2d_v5.xml`` needs no such fix and is generated the same way, obstacles after its floor.
 """
 
 from __future__ import annotations
@@ -29,20 +32,21 @@ setup_gl()  # before mujoco is first imported
 import gymnasium  # noqa: E402
 import mujoco  # noqa: E402
 
-SOURCE_OBS_DIM = 17  # HalfCheetah-v5's observation: qpos[1:] (8) and qvel (9)
+from ist.bodies import DEFAULT_BODY, SOURCE_OBS_DIM, get_body  # noqa: E402,F401
+
 SOURCE_ID = "HalfCheetah-v5"
 HC_MAX_STEPS = 1000  # HalfCheetah-v5's registered cap
 
 
-def stock_xml_path() -> Path:
-    """Gymnasium's stock ``half_cheetah.xml``."""
-    return Path(gymnasium.__file__).parent / "envs" / "mujoco" / "assets" / "half_cheetah.xml"
+def stock_xml_path(body: str = DEFAULT_BODY) -> Path:
+    """Gymnasium's stock model of ``body`` (``half_cheetah.xml``, ``walker2d_v5.xml``)."""
+    return Path(gymnasium.__file__).parent / "envs" / "mujoco" / "assets" / get_body(body).stock_xml
 
 
 @functools.lru_cache(maxsize=1)
 def cheetah_density() -> float:
     """Geom density that gives the stock total mass (14 kg) without ``settotalmass``."""
-    root = ET.parse(stock_xml_path()).getroot()
+    root = ET.parse(stock_xml_path("halfcheetah")).getroot()
     compiler = root.find("compiler")
     total = float(compiler.attrib.pop("settotalmass"))
     model = mujoco.MjModel.from_xml_string(ET.tostring(root, encoding="unicode"))
@@ -51,18 +55,26 @@ def cheetah_density() -> float:
 
 
 def cheetah_xml(name: str, add_world: Callable[[ET.Element], None] | None = None) -> str:
-    """MJCF text of the cheetah, model name ``cheetah-<name>``; ``add_world(worldbody)`` adds obstacles.
+    """MJCF text of the cheetah, model name ``cheetah-<name>``: :func:`body_xml` of ``halfcheetah``."""
+    return body_xml(DEFAULT_BODY, name, add_world)
 
-    Whatever ``add_world`` adds lands after the floor and before the cheetah's body.
+
+def body_xml(body: str, name: str, add_world: Callable[[ET.Element], None] | None = None) -> str:
+    """MJCF text of ``body``'s model, named ``<prefix>-<name>``; ``add_world(worldbody)`` adds obstacles.
+
+    Whatever ``add_world`` adds lands after the floor and before the body's torso. The cheetah's
+    ``settotalmass`` becomes the equivalent geom density; Walker2d's model is Gymnasium's as it is.
     """
-    root = ET.parse(stock_xml_path()).getroot()
-    root.set("model", f"cheetah-{name}")
-    root.find("compiler").attrib.pop("settotalmass", None)
-    root.find("default").find("geom").set("density", repr(cheetah_density()))  # replaces settotalmass
+    b = get_body(body)
+    root = ET.parse(stock_xml_path(body)).getroot()
+    root.set("model", f"{b.model_prefix}-{name}")
+    if body == "halfcheetah":
+        root.find("compiler").attrib.pop("settotalmass", None)
+        root.find("default").find("geom").set("density", repr(cheetah_density()))  # replaces settotalmass
     world = root.find("worldbody")
     if add_world is not None:
         add_world(world)
-    # obstacles right after the floor, before the cheetah's body
+    # obstacles right after the floor, before the body's torso
     torso = world.find("body")
     world.remove(torso)
     world.append(torso)
@@ -93,11 +105,14 @@ def cached_model_path(name: str, xml: str) -> str:
     return str(path)
 
 
-def make_source(max_steps: int | None = None, **kwargs: Any) -> gymnasium.Env:
-    """HalfCheetah-v5 (its reward, never terminates) on the generated cheetah model, tracking camera.
+def make_source(max_steps: int | None = None, body: str = DEFAULT_BODY, **kwargs: Any) -> gymnasium.Env:
+    """The body's source env on its generated model, tracking camera: HalfCheetah-v5 (its reward, never
+    terminates) or Walker2d-v5 (its reward, ends when the walker falls, as Gymnasium's does).
 
     ``max_steps`` (default 1000, the registered cap) is Gymnasium's TimeLimit, the one time limit;
     other keywords (``render_mode``, ``width``, ``height``) go to ``gymnasium.make``.
     """
-    return gymnasium.make(SOURCE_ID, xml_file=cached_model_path("hc", cheetah_xml("hc")), camera_name="track",
-                          max_episode_steps=HC_MAX_STEPS if max_steps is None else int(max_steps), **kwargs)
+    b = get_body(body)
+    xml = cached_model_path(f"{b.model_prefix}-hc" if body != DEFAULT_BODY else "hc", body_xml(body, "hc"))
+    return gymnasium.make(b.source_id, xml_file=xml, camera_name="track",
+                          max_episode_steps=b.source_max_steps if max_steps is None else int(max_steps), **kwargs)

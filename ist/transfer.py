@@ -39,6 +39,7 @@ import numpy as np
 import torch
 
 from ist import envs, methods
+from ist.bodies import DEFAULT_BODY, check_body
 from ist.params import ALL_METHODS, level_name
 from ist.rollout import rollout
 from ist.sac import SAC, PopulationSAC, SACConfig, train_population
@@ -158,11 +159,13 @@ class SkillSet:
                 "max_abs_raw": u.reshape(M, -1).abs().amax(-1).cpu().numpy().astype(np.float64)}
 
 
-def primitive_skills(diayn_dir: str | Path, inputs: InputBound, device: str = "cpu") -> SkillSet:
-    """The |Z| DIAYN skills pi(a|s,z): Gaussian in the pre-tanh space, tanh-squashed like SAC."""
+def primitive_skills(diayn_dir: str | Path, inputs: InputBound, device: str = "cpu",
+                     body: str = DEFAULT_BODY) -> SkillSet:
+    """The |Z| DIAYN skills pi(a|s,z) of ``body`` (another's refused): Gaussian in the pre-tanh space,
+    tanh-squashed like SAC."""
     from ist.diayn import load_skills
 
-    agent, n_skills = load_skills(Path(diayn_dir), device=device)
+    agent, n_skills = load_skills(Path(diayn_dir), device=device, body=body)
     actor = agent.actor.eval()
 
     def forward(x: torch.Tensor):
@@ -196,11 +199,13 @@ def zero_skills(k: int, n: int = 6) -> SkillSet:
     return SkillSet(forward, k, n, bound=lambda u, _: u, inputs=None)
 
 
-def independent_skills(skills_dir: str | Path, inputs: InputBound, device: str = "cpu") -> SkillSet:
-    """The |Z^| distilled independent skills pi^_theta(a^|s,z^), actions bounded to the range of A^ (SkillNet)."""
+def independent_skills(skills_dir: str | Path, inputs: InputBound, device: str = "cpu",
+                       body: str = DEFAULT_BODY) -> SkillSet:
+    """The |Z^| distilled independent skills pi^_theta(a^|s,z^) of ``body`` (another's refused), actions bounded
+    to the range of A^ (SkillNet)."""
     from ist.distill import load_skill_net
 
-    net = load_skill_net(Path(skills_dir) / "skills.pt", device=device).eval()
+    net = load_skill_net(Path(skills_dir) / "skills.pt", device=device, body=body).eval()
     n_skills, act_dim = net.config["n_skills"], net.config["act_dim"]
 
     def forward(x: torch.Tensor):
@@ -210,10 +215,11 @@ def independent_skills(skills_dir: str | Path, inputs: InputBound, device: str =
 
 
 def load_skills(method: str, *, inputs: InputBound | None = None, skills_dir=None, diayn_dir=None,
-                device: str = "cpu", bias_skills: int = 3) -> SkillSet | None:
+                device: str = "cpu", bias_skills: int = 3, body: str = DEFAULT_BODY) -> SkillSet | None:
     """The skills a method composes or selects (None for ``sac``), their inputs bounded by ``inputs``.
 
-    ``bias_skills``: how many (zero) skills ``bias`` composes, IST's |Z^| (``ica.n_components``).
+    ``bias_skills``: how many (zero) skills ``bias`` composes, IST's |Z^| (``ica.n_components``). ``body``: the
+    skills must have been learned on it (:func:`ist.bodies.check_body`; the authors' are the cheetah's).
     """
     if method not in METHODS:
         raise ValueError(f"transfer.methods: unknown method {method!r}; allowed: {', '.join(METHODS)}")
@@ -225,10 +231,11 @@ def load_skills(method: str, *, inputs: InputBound | None = None, skills_dir=Non
     if inputs is None:
         raise ValueError(f"{method}: the skills need an InputBound (ist.transfer.source_state_bound)")
     if record.skills == "independent":
-        return independent_skills(skills_dir, inputs, device)
+        return independent_skills(skills_dir, inputs, device, body)
     if record.skills == "published":
+        check_body(DEFAULT_BODY, body, f"{method}'s skills (the authors' IcaNet.115.pt)")
         return published_skills(inputs)
-    return primitive_skills(diayn_dir, inputs, device)
+    return primitive_skills(diayn_dir, inputs, device, body)
 
 
 class SkillActionWrapper(gym.Wrapper):
@@ -242,8 +249,10 @@ class SkillActionWrapper(gym.Wrapper):
     action (before bounding) seen are kept in ``max_abs_zscore`` and ``max_abs_skill_action``.
     """
 
-    def __init__(self, env: gym.Env, skills: SkillSet, mode: str, skill_obs: str = "terrain"):
+    def __init__(self, env: gym.Env, skills: SkillSet, mode: str, skill_obs: str = "terrain",
+                 body: str = DEFAULT_BODY):
         super().__init__(env)
+        self.body = body
         if mode not in ("compose", "select"):
             raise ValueError(f"mode must be 'compose' or 'select', got {mode!r}")
         if skill_obs not in envs.SKILL_OBS:
@@ -261,7 +270,7 @@ class SkillActionWrapper(gym.Wrapper):
         if seed is not None:
             self.generator.manual_seed(int(seed))
         obs, info = self.env.reset(seed=seed, options=options)
-        self.source_obs = envs.skill_observation(obs, self.skill_obs)
+        self.source_obs = envs.skill_observation(obs, self.skill_obs, self.body)
         return obs, info
 
     def draw_noise(self) -> torch.Tensor | None:
@@ -286,7 +295,7 @@ class SkillActionWrapper(gym.Wrapper):
         action = np.asarray(action, dtype=np.float64)
         env_action = compose(action, skill_actions) if self.mode == "compose" else select(action, skill_actions)
         obs, reward, terminated, truncated, info = self.env.step(env_action)
-        self.source_obs = envs.skill_observation(obs, self.skill_obs)
+        self.source_obs = envs.skill_observation(obs, self.skill_obs, self.body)
         info["env_action"] = env_action
         return obs, reward, terminated, truncated, info
 
@@ -311,18 +320,19 @@ def batch_skill_actions(wrappers: Sequence[SkillActionWrapper], members: Sequenc
 def make_method_env(method: str, family: str, geometry: dict, max_steps: int, *, skills: SkillSet | None = None,
                     inputs: InputBound | None = None, skills_dir: str | Path | None = None,
                     diayn_dir: str | Path | None = None, skill_obs: str = "terrain", device: str = "cpu",
-                    bias_skills: int = 3, **make_kw: Any) -> gym.Env:
-    """The target env as the method's policy sees it; ``skills`` (else loaded from the dirs) may be shared."""
+                    bias_skills: int = 3, body: str = DEFAULT_BODY, **make_kw: Any) -> gym.Env:
+    """The target env on ``body`` as the method's policy sees it; ``skills`` (else loaded from the dirs) may be
+    shared."""
     if method not in METHODS:
         raise ValueError(f"transfer.methods: unknown method {method!r}; allowed: {', '.join(METHODS)}")
-    env = envs.make(family, max_steps=max_steps, **geometry, **make_kw)
+    env = envs.make(family, body=body, max_steps=max_steps, **geometry, **make_kw)
     action = methods.get(method).action
     if action == "raw":
         return env
     if skills is None:
         skills = load_skills(method, inputs=inputs, skills_dir=skills_dir, diayn_dir=diayn_dir, device=device,
-                             bias_skills=bias_skills)
-    return SkillActionWrapper(env, skills, action, skill_obs=skill_obs)
+                             bias_skills=bias_skills, body=body)
+    return SkillActionWrapper(env, skills, action, skill_obs=skill_obs, body=body)
 
 
 def sac_config(tp: dict, device: str, compile: bool = True) -> SACConfig:
@@ -366,7 +376,8 @@ def run_seed(seed: int, level: str) -> int:
 
 def run_population(method: str, runs: Sequence[tuple[str, dict, int]], tp: dict, *, inputs: InputBound | None = None,
                    skills_dir=None, diayn_dir=None, device: str = "auto", compile: bool = True,
-                   checkpoint_path=None, progress: str | None = None, bias_skills: int = 3) -> list[dict[str, Any]]:
+                   checkpoint_path=None, progress: str | None = None, bias_skills: int = 3,
+                   body: str = DEFAULT_BODY) -> list[dict[str, Any]]:
     """Several transfer runs of one method trained together, one :class:`ist.sac.PopulationSAC` member each.
 
     ``runs`` lists ``(family, geometry, seed)``; member ``i`` trains on its own env, its generators
@@ -379,14 +390,15 @@ def run_population(method: str, runs: Sequence[tuple[str, dict, int]], tp: dict,
     final policy deterministic, the skills sampled as in training), the success rates (the paper's:
     successful training episodes / all training episodes; the final policy's; and, for skill
     methods, the final policy's with the skills' means) and, for skill methods, the largest input
-    z-score and skill action it met.
+    z-score and skill action it met. ``body``: the body every env is built on (:mod:`ist.bodies`); a run on
+    another than the cheetah records it (``body``).
     """
     if not runs:
         raise ValueError("run_population needs at least one (family, geometry, seed) run")
     max_steps = tp["max_steps"][method] if isinstance(tp["max_steps"], dict) else tp["max_steps"]
     skills = load_skills(method, inputs=inputs, skills_dir=skills_dir, diayn_dir=diayn_dir, device="cpu",
-                         bias_skills=bias_skills)
-    envs_ = [make_method_env(method, family, geometry, max_steps, skills=skills, skill_obs=tp["skill_obs"])
+                         bias_skills=bias_skills, body=body)
+    envs_ = [make_method_env(method, family, geometry, max_steps, skills=skills, skill_obs=tp["skill_obs"], body=body)
              for family, geometry, _ in runs]
     dims = {(e.observation_space.shape[0], e.action_space.shape[0]) for e in envs_}
     if len(dims) != 1:
@@ -418,6 +430,8 @@ def run_population(method: str, runs: Sequence[tuple[str, dict, int]], tp: dict,
             "steps": result.steps, "updates_per_s": result.updates_per_s, "members": len(runs),
             "max_steps": max_steps, "run_seed": member_seed,
         }
+        if body != DEFAULT_BODY:  # the cheetah's runs name no body, as before bodies existed
+            row["body"] = body
         if wrapped:
             row.update(extremes)
             mean_rows = evaluate(env, member, tp["eval_episodes"], seed=10_000 + member_seed, mean_skills=True)
@@ -440,18 +454,26 @@ def policy_state(agent: SAC) -> dict[str, Any]:
             "hidden_sizes": list(agent.config.hidden_sizes)}
 
 
-def save_policy(path: str | Path, agent: SAC | dict, method: str, family: str, geometry: dict, max_steps: int) -> None:
-    """The final policy as ``policy.pt``; ``agent`` is the agent or its :func:`policy_state` (the same file)."""
+def save_policy(path: str | Path, agent: SAC | dict, method: str, family: str, geometry: dict, max_steps: int,
+                body: str = DEFAULT_BODY) -> None:
+    """The final policy as ``policy.pt``; ``agent`` is the agent or its :func:`policy_state` (the same file).
+    A policy of another body than the cheetah names it."""
     from ist.io import save_torch
 
     state = agent if isinstance(agent, dict) else policy_state(agent)
-    save_torch(path, {**state, "method": method, "family": family, "geometry": dict(geometry), "max_steps": max_steps})
+    record = {**state, "method": method, "family": family, "geometry": dict(geometry), "max_steps": max_steps}
+    if body != DEFAULT_BODY:
+        record["body"] = body
+    save_torch(path, record)
 
 
-def load_policy(path: str | Path, device: str = "cpu") -> tuple[SAC, dict]:
+def load_policy(path: str | Path, device: str = "cpu", body: str | None = None) -> tuple[SAC, dict]:
+    """A policy of :func:`save_policy` as a one-learner SAC and its record; ``body`` refuses another body's."""
     from ist.io import load_torch
 
     d = load_torch(path)
+    if body is not None:
+        check_body(d.get("body"), body, str(path))
     agent = SAC(d["obs_dim"], d["act_dim"], SACConfig(hidden_sizes=tuple(d["hidden_sizes"]), buffer_size=1,
                                                         compile=False, device=device))
     agent.actor.load_state_dict(d["actor"])

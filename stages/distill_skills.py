@@ -5,15 +5,19 @@ val/test nMSE of the mean action, Fig. 6); reports/distill.json; reports/figures
 """
 
 from ist import distill, pipeline, report
+from ist.bodies import body_of, check_body, recorded_body
 from ist.io import load_npz, write_json, write_tsv
 from ist.params import load
 
 
 def main() -> None:
     params = load()
-    p = params["distill"]
+    p, body = params["distill"], body_of(params)
     data = load_npz(pipeline.require("data/collect/data.npz", "collect_states_actions"))
-    A_hat = load_npz(pipeline.require("data/ica/ica.npz", "pca_fastica"))["A_hat"]
+    ica_out = load_npz(pipeline.require("data/ica/ica.npz", "pca_fastica"))
+    for what, record in (("data/collect/data.npz", data), ("data/ica/ica.npz", ica_out)):
+        check_body(recorded_body(record), body.name, what)
+    A_hat = ica_out["A_hat"]
     mu, sigma = distill.targets(A_hat)
     # Train / validation (picks the epoch) / test (reported), by whole trajectories; the skills'
     # actions stay in the range Â was seen in.
@@ -23,7 +27,7 @@ def main() -> None:
         per_skill_head=p["per_skill_head"], sigma_floor=p["sigma_floor"], action_range=distill.action_range(A_hat),
         seed=params["seed"], progress="distill_skills")
     with pipeline.output_dir("data/skills") as out:
-        distill.save_skill_net(out / "skills.pt", net)
+        distill.save_skill_net(out / "skills.pt", net, body.name)
     write_tsv("reports/plots/distill.tsv", log)
     first = log[0]
     K, n = A_hat.shape[1], A_hat.shape[3]

@@ -4,15 +4,19 @@ Output: data/ica/ica.npz (W_P, W_I, W, mean, mixing, eigenvalues, independent ac
 A_hat of shape (|Z^|, K, |S~|, n)); reports/ica.json; reports/figures/pca_spectrum.png.
 """
 
+import numpy as np
+
 from ist import collect, ica, pipeline, report
+from ist.bodies import body_of, body_record, check_body, recorded_body
 from ist.io import load_npz, save_npz, write_json
 from ist.params import ParamError, load
 
 
 def main() -> None:
     params = load()
-    p, seed = params["ica"], params["seed"]
+    p, seed, body = params["ica"], params["seed"], body_of(params)
     data = load_npz(pipeline.require("data/collect/data.npz", "collect_states_actions"))
+    check_body(recorded_body(data), body.name, "data/collect/data.npz")
     actions = data["actions"]
     n_skills, K, N, n = actions.shape
     A = collect.flatten_all(actions).astype(float)
@@ -30,7 +34,8 @@ def main() -> None:
     A_hat = collect.unflatten_all(res.S_hat, K, N, n).astype("float32")
     with pipeline.output_dir("data/ica") as out:
         save_npz(out / "ica.npz", W_P=res.W_P, W_I=res.W_I, W=res.W, mean=res.mean, mixing=res.mixing,
-                 eigenvalues=spectrum["eigenvalues"], A_hat=A_hat)
+                 eigenvalues=spectrum["eigenvalues"], A_hat=A_hat,
+                 **{k: np.array(v) for k, v in body_record(body.name).items()})
     metrics = {"n_components": k, "variance_kept": ica.variance_kept(spectrum["shares"], k),
                "variance_kept_means": ica.variance_kept(means["shares"], k),
                "reconstruction_error": ica.reconstruction_error(A, res), "n_iter": res.n_iter}

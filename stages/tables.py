@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from ist import diayn, pipeline, report, transfer
+from ist.bodies import body_of, pretrain_of
 from ist.io import read_tsv, write_json, write_text, write_tsv
 from ist.params import FAMILIES, families, level_name, load, target_levels
 from ist.study.load import load_runs
@@ -43,27 +44,30 @@ def main() -> None:
         draw(params, runs, levels, labels, fig, plots)
     from ist.render import env_gallery
 
-    env_gallery({fam: params["envs"][fam]["levels"] for fam in FAMILIES}, "reports/figures/envs.png")
-    draw_skills(params["pretrain"])
+    env_gallery({fam: params["envs"][fam]["levels"] for fam in FAMILIES}, "reports/figures/envs.png",
+                body=body_of(params).name)
+    draw_skills(pretrain_of(params), body_of(params).name)
     print(md)
 
 
-def draw_skills(pre: dict) -> None:
-    """The DIAYN skills: torso x and height of each (deterministic), velocity against pretraining steps, GIFs."""
+def draw_skills(pre: dict, body_name: str) -> None:
+    """The body's DIAYN skills: torso x and height of each (deterministic), velocity against pretraining steps, GIFs."""
+    from ist.bodies import get_body
     from ist.render import render_skill_gifs
 
-    agent, n = diayn.load_skills(pipeline.require("data/diayn", "pretrain_diayn"), device="cpu")
+    body = get_body(body_name)
+    agent, n = diayn.load_skills(pipeline.require(body.skills_dir, body.pretrain_stage), device="cpu", body=body.name)
     traces = []
     for z in range(n):
-        env = diayn.SkillEnv(diayn.make_source_env(diayn.EVAL_STEPS), n, skill=z)
+        env = diayn.SkillEnv(diayn.make_source_env(diayn.EVAL_STEPS, body.name), n, skill=z)
         r = diayn.rollout(env, lambda o: agent.act(o, deterministic=True), seed=1000 * z)
         traces.append({"skill": z, "x": r["x"], "z": r["z"]})
         env.close()
     report.plot_skills(traces, "reports/figures/skills.png")
-    report.plot_skill_length(read_tsv("reports/diayn_length.tsv"), n, "reports/figures/diayn_length.png")
+    report.plot_skill_length(read_tsv(body.diayn_reports["milestones"]), n, "reports/figures/diayn_length.png")
     with pipeline.output_dir("reports/figures/skills") as gifs:
         if pre["gifs"]:
-            render_skill_gifs(agent, pre, gifs)
+            render_skill_gifs(agent, pre, gifs, body=body.name)
 
 
 def draw(params: dict, runs: list, levels: list[tuple], labels: dict, fig: Path, plots: Path) -> None:
@@ -90,11 +94,12 @@ def draw(params: dict, runs: list, levels: list[tuple], labels: dict, fig: Path,
         inputs = transfer.source_state_bound(pipeline.require("data/collect/data.npz", "collect_states_actions"),
                                              tp["input_clip"])
         for fam, geom, lvl in levels:
-            agent, meta = transfer.load_policy(f"data/transfer/ist/{lvl}/seed{tp['seeds'][0]}/policy.pt")
+            agent, meta = transfer.load_policy(f"data/transfer/ist/{lvl}/seed{tp['seeds'][0]}/policy.pt",
+                                               body=body_of(params).name)
             # the policy as trained and evaluated: deterministic, its skills sampled (seeded by the episode)
             env = transfer.make_method_env("ist", fam, geom, tp["max_steps"]["ist"], inputs=inputs,
                                            skills_dir="data/skills", skill_obs=tp["skill_obs"],
-                                           render_mode="rgb_array", width=320, height=240)
+                                           body=body_of(params).name, render_mode="rgb_array", width=320, height=240)
             frames = render_frames(env, policy=lambda o, a=agent: a.act(o, deterministic=True),
                                    steps=tp["max_steps"]["ist"], every=4)
             save_gif(frames, fig / f"ist_{lvl}.gif", fps=5)

@@ -119,14 +119,16 @@ def test_a_studys_bad_values_name_the_key_and_what_is_allowed(path, value, messa
 
 
 def test_the_study_has_its_own_params_file_and_params_yaml_none_of_it():
-    """study/params.yaml holds seed, device, compile, transfer, envs and study; params.yaml no study group."""
+    """study/params.yaml holds seed, device, compile, transfer, envs and study (its body, left out, is the
+    cheetah); params.yaml no study group."""
     study = load_study(ROOT / "study" / "params.yaml")
-    assert list(study) == ["seed", "device", "compile", "transfer", "envs", "study"]
+    assert list(study) == ["seed", "device", "compile", "transfer", "envs", "study", "body"]
+    assert study["body"] == "halfcheetah"
     assert "study" not in PARAMS
     with pytest.raises(ParamError, match=r"^study is not a known top-level key of params\.yaml; allowed: seed, "):
         validate({**PARAMS, "study": STUDY_PARAMS["study"]})
     with pytest.raises(ParamError, match=r"^pretrain is not a known top-level key of study/params\.yaml; allowed: "
-                                         r"seed, device, compile, transfer, envs, study$"):
+                                         r"seed, device, compile, body, transfer, envs, study$"):
         validate({**STUDY_PARAMS, "pretrain": PARAMS["pretrain"]}, STUDY_SCHEMA, what="study/params.yaml")
     with pytest.raises(ParamError, match=r"^study/params\.yaml is missing study$"):
         validate({k: v for k, v in STUDY_PARAMS.items() if k != "study"}, STUDY_SCHEMA, what="study/params.yaml")
