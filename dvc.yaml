@@ -2,9 +2,10 @@
 # runs in deps (tests/test_pipeline.py checks both ways), but for the plumbing every stage shares: ist/params.py,
 # ist/pipeline.py, ist/io.py and what the params check imports (ist/bodies.py, ist/geometry.py, ist/methods.py)
 # where the stage itself never reaches it; the params' values are tracked.
-# `body` (halfcheetah | walker2d) picks the skills and levels every stage from collect_states_actions on uses; each
-# body's DIAYN is its own stage with its own params group and outputs, so `dvc exp run -S body=walker2d` starts
-# from the shipped Walker2d skills and never retrains or overwrites the cheetah's.
+# `body` (halfcheetah | walker2d) picks the skills and levels every stage from collect_states_actions on uses.
+# Walker2d's DIAYN (`python stages/pretrain_diayn.py walker2d`, into data/diayn_walker2d) becomes a stage here, and
+# data/diayn_walker2d a dep of the stages below, with its shipped skills: until then a fresh clone's `dvc repro`
+# would train it for hours (docs/not-done.md).
 # `dvc repro` runs it all; `dvc exp run -S transfer.env=hcu` reruns only transfer and tables.
 stages:
   pretrain_diayn:
@@ -13,6 +14,7 @@ stages:
       - stages/pretrain_diayn.py
       - ist/sac
       - ist/diayn.py
+      - ist/bodies.py
       - ist/source.py       # the source env only: target envs (ist/envs.py) never retrain the skills
       - ist/gl.py
       - ist/rollout.py
@@ -36,35 +38,6 @@ stages:
       - reports/diayn_length.tsv:
           cache: false
 
-  pretrain_diayn_walker2d:  # the same DIAYN on Walker2d-v5 (ist/bodies.py), into its own place
-    cmd: python stages/pretrain_diayn.py walker2d
-    deps:
-      - stages/pretrain_diayn.py
-      - ist/sac
-      - ist/diayn.py
-      - ist/bodies.py
-      - ist/source.py
-      - ist/gl.py
-      - ist/rollout.py
-      - ist/authors.py      # the stage script imports it (pretrain.source: authors is the cheetah's)
-    params:
-      - seed
-      - device
-      - compile
-      - pretrain_walker2d
-    outs:
-      - data/diayn_walker2d:  # shipped in git like the cheetah's
-          cache: false
-          persist: true
-    metrics:
-      - reports/study/walker2d/diayn.json:
-          cache: false
-    plots:
-      - reports/study/walker2d/diayn.tsv:
-          cache: false
-      - reports/study/walker2d/diayn_length.tsv:
-          cache: false
-
   collect_states_actions:
     cmd: python stages/collect_states_actions.py
     deps:
@@ -78,7 +51,6 @@ stages:
       - ist/rollout.py
       - ist/bodies.py
       - data/diayn
-      - data/diayn_walker2d  # the skills of the body that `body` names
     params:
       - seed
       - device
@@ -95,6 +67,7 @@ stages:
     cmd: python stages/pca_fastica.py
     deps:
       - stages/pca_fastica.py
+      - ist/bodies.py       # the key states' body, checked and passed on
       - ist/ica.py
       - ist/collect.py
       - ist/report.py
@@ -119,6 +92,7 @@ stages:
     cmd: python stages/distill_skills.py
     deps:
       - stages/distill_skills.py
+      - ist/bodies.py
       - ist/distill.py
       - ist/report.py
       - ist/methods.py      # report.py's labels
@@ -163,7 +137,6 @@ stages:
       - ist/bodies.py
       - data/authors       # ist_published composes IcaNet.115.pt
       - data/diayn
-      - data/diayn_walker2d
       - data/skills
       - data/collect       # the key states S~ bound every skill method's inputs (transfer.input_clip)
     params:
@@ -208,11 +181,9 @@ stages:
       - ist/bodies.py
       - data/transfer
       - data/diayn
-      - data/diayn_walker2d
       - data/skills
       - data/collect
       - reports/diayn_length.tsv
-      - reports/study/walker2d/diayn_length.tsv
     params:
       - body
       - transfer

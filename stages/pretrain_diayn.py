@@ -54,7 +54,8 @@ def main(body_name: str = DEFAULT_BODY) -> None:
         return import_authors(pre, seed)
     n, episodes = pre["n_skills"], pre["eval_episodes"]
     out_dir, reports = Path(body.skills_dir), body.diayn_reports
-    ckpt = pipeline.checkpoint_path(body.pretrain_stage, pre, seed)
+    # keyed by the cheetah's stage (the same script and modules: its deps give the code digest) and the body
+    ckpt = pipeline.checkpoint_path("pretrain_diayn", pre, seed, *([] if body.name == DEFAULT_BODY else [body.name]))
     # Train to each milestone in turn (each resumes the last), measuring the skills there; the rows
     # measured so far outlive an interruption beside the checkpoint.
     measured = ckpt.with_name(ckpt.stem + "-milestones.json")

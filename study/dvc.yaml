@@ -52,6 +52,7 @@ stages:
     - ist/transfer.py
     - ist/envs.py
     - ist/source.py
+    - ist/bodies.py
     - ist/distill.py
     - ist/diayn.py
     - study/inputs
@@ -109,6 +110,7 @@ stages:
     - ist/envs.py
     - ist/geometry.py
     - ist/source.py
+    - ist/bodies.py
     - ist/gl.py
     - ist/diayn.py
     - ist/distill.py

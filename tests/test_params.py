@@ -249,3 +249,34 @@ def test_envs_levels_may_change_without_the_study_but_the_study_then_refuses_its
     s = validate(_with("envs.hch.levels", [{"d": 2.5, "h": 0.3}], base=STUDY_PARAMS), STUDY_SCHEMA)
     with pytest.raises(ParamError, match=r"^study\.arm_levels: unknown level 'hch_d2\.2_h0\.3'; allowed: hch_d2\.5_h0\.3, hca_u8"):
         plan.units(s)
+
+
+def test_the_body_picks_its_levels_and_its_skills_group():
+    """``body`` selects envs.walker2d's levels and pretrain_walker2d's skill count; the cheetah's are envs.<family>."""
+    cheetah, walker = validate(PARAMS), validate(_with("body", "walker2d"))
+    assert cheetah["body"] == "halfcheetah" and walker["body"] == "walker2d"
+    assert cheetah["envs"]["hch"] == {"levels": [{"d": 2.2, "h": 0.3}, {"d": 3.2, "h": 0.3}, {"d": 3.2, "h": 0.35}]}
+    assert walker["envs"]["hch"]["levels"] == [{"d": float(g["d"]), "h": float(g["h"])}
+                                               for g in PARAMS["envs"]["walker2d"]["hch"]["levels"]]
+    assert set(walker["envs"]) == set(cheetah["envs"]) == {"hch", "hca", "hcu"}
+    assert validate(walker, what="normalised")["envs"] == walker["envs"]  # the normalised form checks to itself
+    assert [n for n, _ in [(level_name(f, g), g) for f, g in target_levels(walker)]][0].startswith("hch_d")
+    with pytest.raises(ParamError, match=r"^ica\.n_components must be 'auto' or an integer in "
+                                         r"\[1, pretrain_walker2d\.n_skills=2\], got 3$"):
+        validate(_with("body", "walker2d", "pretrain_walker2d.n_skills", 2, "ica.n_components", 3))
+    validate(_with("pretrain_walker2d.n_skills", 2, "ica.n_components", 3))  # the cheetah's count applies
+
+
+@pytest.mark.parametrize("path,value,message", [
+    ("body", "hopper", r"^body must be one of halfcheetah, walker2d; got 'hopper'$"),
+    ("pretrain.source", "authors", r"^pretrain\.source: authors imports the authors' skills, which are HalfCheetah's "
+                                   r"alone: with body: walker2d use pretrain\.source: diayn"),
+    ("pretrain_walker2d.source", "authors", r"^pretrain_walker2d\.source must be one of diayn; got 'authors'$"),
+    ("envs.walker2d.hch", {"levels": [{"d": 2.2, "h": 1.5}]},
+     r"^envs\.walker2d\.hch\.levels\[0\]: hch: h must be in \(0, 1\] m, got 1\.5$"),
+    ("envs.walker2d.hcx", {"levels": [{"h": 0.1}]}, r"^envs\.walker2d\.hcx is not a target family"),
+])
+def test_a_bad_body_value_names_its_key(path, value, message):
+    """Bad values of the body's keys fail naming them, whichever body the rest of the file runs on."""
+    with pytest.raises(ParamError, match=message):
+        validate(_with("body", "walker2d", path, value))

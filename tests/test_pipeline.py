@@ -26,11 +26,13 @@ ROOT = Path(__file__).resolve().parents[1]
 IMPORTS_LOG = "IST_IMPORTS_LOG"  # ist.pipeline.IMPORTS_LOG (not imported: this module imports no ist code)
 IMPORTS_FILE = Path(os.environ.get("TMPDIR", "/tmp")) / f"ist-imports-{os.getpid()}.jsonl"
 
+TINY_DIAYN = {"n_skills": 3, "steps": 400, "milestones": [200], "episode_steps": 50, "hidden_sizes": [32, 32],
+              "disc_hidden_sizes": [32], "batch_size": 32, "buffer_size": 1000, "learning_starts": 100,
+              "eval_episodes": 1, "checkpoint_every": 200, "gifs": True}
 TINY = {
     "compile": False,  # eager SAC: compiling costs more than these few hundred updates
-    "pretrain": {"n_skills": 3, "steps": 400, "milestones": [200], "episode_steps": 50, "hidden_sizes": [32, 32],
-                 "disc_hidden_sizes": [32], "batch_size": 32, "buffer_size": 1000, "learning_starts": 100,
-                 "eval_episodes": 1, "checkpoint_every": 200, "gifs": True},
+    "pretrain": TINY_DIAYN,
+    "pretrain_walker2d": TINY_DIAYN,
     "collect": {"L": 1, "T": 20, "K": 4},
     "ica": {"n_components": "auto"},
     "distill": {"hidden_sizes": [32], "epochs": 3, "batch_size": 32},
@@ -190,7 +192,8 @@ def test_each_stage_lists_the_code_it_runs_and_no_other(repo: Path):
         exempt = PLUMBING | (checked - own)
         missing = set(r["modules"]) - exempt - _code_deps(stage)
         assert not missing, f"{name} imported {sorted(missing)} but dvc.yaml does not list them"
-    for script, (name, stage) in by_script.items():
+    for name, stage in stages.items():
+        script = stage["cmd"].split()[1]
         extra = _code_deps(stage) - _static_closure(ROOT / script)
         assert not extra, f"{name} lists {sorted(extra)}, which {script} never imports"
 
@@ -239,6 +242,37 @@ def test_exp_run_on_the_authors_skills_runs_every_stage_on_them(repo: Path, tmp_
     bad = _run(["dvc", "exp", "run", "-S", "pretrain.source=diayn", "-S", "transfer.methods=[ist_published]"], exp,
                check=False)
     assert bad.returncode != 0 and "needs pretrain.source: authors" in bad.stdout + bad.stderr
+
+
+def test_exp_run_on_walker2d_runs_every_stage_on_its_skills(repo: Path, tmp_path: Path):
+    """`dvc exp run -S body=walker2d` on Walker2d skills trained by the stage script (tiny): the cheetah's DIAYN does
+    not rerun, and every later stage runs on Walker2d's skills and levels, recording the body."""
+    exp = tmp_path / "walker"
+    shutil.copytree(repo, exp)
+    _run([sys.executable, "stages/pretrain_diayn.py", "walker2d"], exp)
+    p = _run(["dvc", "exp", "run", "-S", "body=walker2d", "-S", "transfer.env=hch"], exp)
+    assert "'pretrain_diayn' didn't change" in p.stdout, p.stdout
+    assert "Running stage 'collect_states_actions'" in p.stdout and "Running stage 'transfer@pss'" in p.stdout
+    from ist.io import load_torch
+
+    assert load_torch(exp / "data" / "diayn_walker2d" / "policy.pt")["body"] == "walker2d"
+    assert "body" not in load_torch(exp / "data" / "diayn" / "policy.pt")  # the cheetah's, as before bodies
+    walker = json.loads((exp / "reports" / "study" / "walker2d" / "diayn.json").read_text())
+    assert all(0 < walker[f"skill{z}_alive_steps"] <= 1000 for z in range(TINY_DIAYN["n_skills"]))
+    assert 0 <= walker["walking_skills"] <= TINY_DIAYN["n_skills"]
+    with np.load(exp / "data" / "collect" / "data.npz") as d:
+        assert str(d["body"]) == "walker2d"
+    assert load_torch(exp / "data" / "skills" / "skills.pt")["body"] == "walker2d"
+    levels = [f"hch_d{g['d']:g}_h{g['h']:g}" for g in yaml.safe_load((ROOT / "params.yaml").read_text())
+              ["envs"]["walker2d"]["hch"]["levels"]]
+    metrics = json.loads((exp / "reports" / "metrics.json").read_text())
+    for m in ("ist", "pst", "pss", "sac"):
+        for level in levels:
+            assert 0.0 <= metrics[f"{m}.{level}.success_rate"] <= 1.0
+        summary = json.loads((exp / "data" / "transfer" / m / "summary.json").read_text())
+        assert {r["body"] for r in summary["runs"]} == {"walker2d"}
+    bad = _run(["dvc", "exp", "run", "-S", "body=walker2d", "-S", "pretrain.source=authors"], exp, check=False)
+    assert bad.returncode != 0 and "with body: walker2d use pretrain.source: diayn" in bad.stdout + bad.stderr
 
 
 def test_missing_upstream_names_the_stage_to_run(tmp_path: Path):

@@ -42,6 +42,7 @@ stages:
     - ist/authors.py
     - ist/envs.py
     - ist/source.py
+    - ist/bodies.py
     - ist/distill.py
     - ist/diayn.py
     - study/authors/inputs
