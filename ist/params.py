@@ -507,12 +507,12 @@ def _check_across(out: dict) -> None:
                              f"(a batch is drawn from the buffer), got {g['batch_size']}")
     body = out.get("body", DEFAULT_BODY)
     if "pretrain" in out:
-        _check_pretrain(out["pretrain"])
-        _check_pretrain(out["pretrain_walker2d"], "pretrain_walker2d")
         if out["pretrain"]["source"] == "authors" and not BODIES[body].authors_skills:
             raise ParamError(f"pretrain.source: authors imports the authors' skills, which are HalfCheetah's alone: with "
                              f"body: {body} use pretrain.source: diayn ({BODIES[body].pretrain_group}), or body: "
                              f"{DEFAULT_BODY}")
+        _check_pretrain(out["pretrain"])
+        _check_pretrain(out["pretrain_walker2d"], "pretrain_walker2d")
         for m in out["transfer"]["methods"]:
             need = REGISTRY[m].source
             if need is not None and out["pretrain"]["source"] != need:
