@@ -71,6 +71,14 @@ def _study_inputs(a):
     inputs.command(_study(a), a.force)
 
 
+def _study_flat(a):
+    from pathlib import Path
+
+    from ist.study.flat import command
+
+    command(a.params, a.out or Path(a.params).parent / "flat", a.seeds, a.steps, a.d, a.heights, a.episodes)
+
+
 def _study_front(a) -> int:
     from ist.study.beside import front
 
@@ -133,6 +141,18 @@ def _args_inputs(p):
     _with_study(p)
 
 
+def _args_flat(p):
+    p.add_argument("--params", required=True, metavar="PATH", help="the params file whose body and transfer "
+                   "hyperparameters SAC trains with (a study's, or params.yaml with body: walker2d)")
+    p.add_argument("--out", default=None, help="where the runs and hurdles.csv go (default <the params' folder>/flat)")
+    p.add_argument("--seeds", type=int, nargs="+", default=[0], metavar="S", help="seeds (default 0)")
+    p.add_argument("--steps", type=int, default=300_000, help="env steps a seed (default 300000)")
+    p.add_argument("--d", type=float, default=2.2, help="the hurdles' finish line (m, default 2.2)")
+    p.add_argument("--heights", type=float, nargs="+", default=[0.05, 0.1, 0.15, 0.2, 0.25, 0.3], metavar="H",
+                   help="hurdle heights to try the final policy on (m)")
+    p.add_argument("--episodes", type=int, default=20, help="episodes a height and seed (default 20)")
+
+
 def _args_front(p):
     p.add_argument("--readme", default="README.md", metavar="PATH", help="the README to redraw (default README.md)")
     p.add_argument("--check", action="store_true", help="write nothing: exit status 1 and a diff where a block differs")
@@ -157,6 +177,8 @@ COMMANDS: list[tuple[str, str, Callable, Callable]] = [
      _args_rebuilt_compare, _study_rebuilt_compare),
     ("study inputs", "write the study's inputs (its skills, primitive skills, key states' bound) from data/",
      _args_inputs, _study_inputs),
+    ("study flat", "SAC on a body's flat ground: the steps before it walks, and the hurdles that gait passes "
+     "(a study's sizes)", _args_flat, _study_flat),
     ("study front", "redraw the README's generated blocks (the figure's caption, the side-by-side table) from the "
      "committed tables", _args_front, _study_front),
     ("authors inspect", "what an authors' checkpoint holds, as JSON", _args_inspect, _authors_inspect),

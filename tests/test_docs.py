@@ -50,7 +50,7 @@ GENERATED = {
 # Keys the docs name as removed: they must not come back into SCHEMA unnoticed.
 REMOVED_KEYS = {"distill.input_clip": "replaced by transfer.input_clip"}
 # Tokens that look like paths and are not: Gymnasium ids of the target envs.
-NOT_PATHS = re.compile(r"^ist/HalfCheetah\w+-v\d+$")
+NOT_PATHS = re.compile(r"^ist/(HalfCheetah|Walker2d)\w+-v\d+$")
 EXTENSIONS = ("py", "md", "yaml", "yml", "lock", "toml", "json", "tsv", "csv", "png", "gif", "pt", "npz", "txt")
 SCHEMAS = (ist_params.SCHEMA, ist_params.STUDY_SCHEMA)  # params.yaml's keys, and a study's params file's
 GROUPS = list(dict.fromkeys(k for schema in SCHEMAS for k, v in schema.items() if isinstance(v, dict) or k == "envs"))
@@ -133,8 +133,10 @@ def check_set_params(text: str, base: dict) -> list[str]:
 
 def schema_has(key: str) -> bool:
     """``key`` (dotted) names a params key (of params.yaml or of a study's params file): a group's key, an
-    ``envs.<family>.levels``, a ``max_steps.<method>``."""
+    ``envs.<family>.levels`` (or a body's, ``envs.walker2d.<family>``), a ``max_steps.<method>``."""
     parts = key.split(".")
+    if len(parts) > 1 and parts[0] == "envs" and parts[1] in ist_params.BODY_NAMES[1:]:  # envs.walker2d.<family>
+        parts = parts[:1] + parts[2:]
     if parts[0] == "envs":
         return len(parts) <= 3 and (len(parts) == 1 or parts[1] in ist_params.FAMILIES) \
             and (len(parts) < 3 or parts[2] in ("levels",) + ist_params.FAMILY_KEYS.get(parts[1], ()))

@@ -285,3 +285,7 @@ def test_missing_upstream_names_the_stage_to_run(tmp_path: Path):
     assert "dvc repro pretrain_diayn" in p.stderr
     p = _run([sys.executable, "stages/tables.py"], fresh, check=False)
     assert "dvc repro transfer@ist" in p.stderr
+    walker = yaml.safe_load((fresh / "params.yaml").read_text())
+    (fresh / "params.yaml").write_text(yaml.safe_dump({**walker, "body": "walker2d"}, sort_keys=False))
+    p = _run([sys.executable, "stages/collect_states_actions.py"], fresh, check=False)
+    assert "data/diayn_walker2d is missing: write it first (`python stages/pretrain_diayn.py walker2d`)" in p.stderr
