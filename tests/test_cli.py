@@ -34,7 +34,7 @@ def test_help_lists_every_subcommand_with_one_line():
     assert p.returncode == 0 and p.stderr == ""
     words = [w for w, *_ in cli.COMMANDS]
     assert {"study list", "study train", "study compare", "study reach", "study rebuilt train", "study rebuilt compare",
-            "study inputs", "study front", "authors inspect"} == set(words)
+            "study inputs", "study flat", "study front", "authors inspect"} == set(words)
     lines = p.stdout.splitlines()
     for w, line, *_ in cli.COMMANDS:
         (row,) = [ln for ln in lines if ln.split(None, len(w.split()) + 1)[:len(w.split()) + 1] == ["ist", *w.split()]]
