@@ -10,7 +10,8 @@ ground are the source env's) plays the hurdle family at each candidate height.
 Output, below ``out`` (default ``<study root>/flat``)::
 
     seed<s>/episodes.tsv   one row a training episode: episode, step, return, length, distance (m), velocity (m/s)
-    seed<s>/summary.json   body, steps, the step by which it walks (:func:`walking_step`), the run's record
+    seed<s>/summary.json   body, steps, the step by which it walks (:func:`walking_step`), the transfer params
+                           it trained with and the run's record (commit, CPU, ...)
     seed<s>/policy.pt      the final policy (ist.transfer.save_policy)
     hurdles.csv            seed, d, h, episodes, success_rate: the final policies on each candidate hurdle
 
@@ -133,6 +134,7 @@ def command(params_path: str | Path, out: str | Path, seeds: Sequence[int], step
             write_tsv(run / "episodes.tsv", log)
             write_json(run / "summary.json", {"body": body.name, "seed": seed, "steps": steps, "max_steps": cap,
                                               "walking_step": walking_step(log), "episodes": len(log),
+                                              "params": str(params_path), "transfer": params["transfer"],
                                               **record.machine_record(params)})
         agent, _ = transfer.load_policy(run / "policy.pt", body=body.name)
         summary = read_json(run / "summary.json")
