@@ -76,17 +76,18 @@ def ist_modules() -> list[str]:
 
 
 def run_stage(main, *args):
-    """Run a stage's (or a command's) ``main`` and return what it returns; a bad parameter ends it with
-    one line naming the key (exit 2). With :data:`IMPORTS_LOG` set, the ``ist`` modules it imported are
+    """Run a stage's (or a command's) ``main`` and return what it returns; a bad parameter, or an input made on
+    another body (:class:`ist.bodies.BodyMismatch`), ends it with one line naming the key or the file (exit 2). With :data:`IMPORTS_LOG` set, the ``ist`` modules it imported are
     appended to that file."""
     import os
     import sys
 
+    from ist.bodies import BodyMismatch
     from ist.params import ParamError
 
     try:
         return main(*args)
-    except ParamError as e:
+    except (ParamError, BodyMismatch) as e:
         print(f"error: {e}", file=sys.stderr)
         sys.exit(2)
     finally:

@@ -416,3 +416,36 @@ def test_the_authors_study_plans_the_slab_beside_the_ramp():
     bad = {**params, "study": {**params["study"], "slab": {"methods": ["bias"], "levels": ["hch_d2.2_h0.3"]}}}
     with pytest.raises(ParamError, match=r"study\.slab\.levels must name ramp levels of hca"):
         validate(bad, STUDY_SCHEMA)
+
+
+def test_ist_study_inputs_of_a_walker2d_study_reads_its_skills_and_refuses_the_cheetahs_key_states(tmp_path,
+                                                                                                  monkeypatch):
+    """A study whose params say body: walker2d copies data/diayn_walker2d and refuses key states of the cheetah."""
+    import numpy as np
+    import yaml
+
+    from ist.bodies import BodyMismatch
+    from ist.study import inputs
+    from ist.study.inputs import md5
+    from ist.study.studies import Study
+    from tiny_project import save_tiny_diayn
+
+    tmp = _project(tmp_path / "proj", monkeypatch)
+    walker = Study.at("walker", "study/walker", "reports/study/walker")
+    (tmp / "study" / "walker").mkdir(parents=True)
+    params = yaml.safe_load((tmp / "study" / "params.yaml").read_text())
+    (tmp / walker.params).write_text(yaml.safe_dump({**params, "body": "walker2d"}, sort_keys=False))
+    with pytest.raises(SystemExit, match=r"data/diayn_walker2d/policy\.pt is missing: write it first "
+                                         r"\(`python stages/pretrain_diayn\.py walker2d`\)"):
+        inputs.command(walker)
+    save_tiny_diayn(tmp / "data" / "diayn_walker2d")
+    with pytest.raises(BodyMismatch, match=r"data/collect/data\.npz \(study walker\) was made on body halfcheetah, "
+                                           r"not walker2d"):
+        inputs.command(walker)
+    with np.load(tmp / "data" / "collect" / "data.npz") as z:
+        arrays = dict(z)
+    np.savez(tmp / "data" / "collect" / "data.npz", **arrays, body=np.array("walker2d"))
+    inputs.command(walker)
+    rec = json.loads((tmp / walker.inputs / "inputs.json").read_text())
+    assert rec["body"] == "walker2d" and "data/diayn_walker2d" in rec["source"]
+    assert rec["md5"]["diayn/policy.pt"] == md5(tmp / "data" / "diayn_walker2d" / "policy.pt")

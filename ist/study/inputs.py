@@ -64,6 +64,7 @@ def write(out: str | Path = DIR, *, skills_dir: str | Path = "data/skills", coll
     from ist import transfer
 
     out, skills_dir, collect_dir, diayn_dir = Path(out), Path(skills_dir), Path(collect_dir), Path(diayn_dir)
+    label = "data/diayn" if diayn_dir.name == "diayn" else f"data/{diayn_dir.name}"  # the skills' place, by its name
     bound = transfer.state_bound_record(collect_dir / "data.npz")
     (out / STUDY_DIAYN).mkdir(parents=True, exist_ok=True)
     shutil.copyfile(skills_dir / STUDY_SKILLS, out / STUDY_SKILLS)
@@ -71,7 +72,7 @@ def write(out: str | Path = DIR, *, skills_dir: str | Path = "data/skills", coll
     write_text(out / STUDY_BOUND, json.dumps(bound, indent=1) + "\n")
     rec = {"md5": {f: md5(out / f) for f in FILES},
            "source": {"data/skills": dvc_dir_md5(skills_dir), "data/collect": dvc_dir_md5(collect_dir),
-                      "data/diayn": dvc_dir_md5(diayn_dir)},
+                      label: dvc_dir_md5(diayn_dir)},
            **(made_by or {})}
     write_json(out / RECORD, rec)
     return rec
@@ -116,18 +117,27 @@ def bound(inputs_dir: str | Path, clip: float):
 
 
 def command(study: Study = FIRST, force: bool = False) -> None:
-    """``ist study inputs``: write ``study``'s inputs from the work tree's data/ (once; ``force`` rewrites them)."""
+    """``ist study inputs``: write ``study``'s inputs from the work tree's data/ (once; ``force`` rewrites them).
+
+    The primitive skills are those of the study's body (``body`` in its params: data/diayn, data/diayn_walker2d),
+    and the work tree's key states must be that body's (ist.bodies.check_body; distill_skills refuses to distil
+    another body's)."""
     import torch
 
     from ist import pipeline
+    from ist.bodies import body_of, body_record, check_body, recorded_body
+    from ist.io import load_npz
     from ist.study import record
 
     d = study.inputs
     if (d / RECORD).exists() and not force:
         raise ParamError(f"{d} exists and every skill level trained on it: --force to rewrite it")
+    body = body_of(study.load_params())
     pipeline.require("data/skills/skills.pt", "distill_skills")
-    pipeline.require("data/collect/data.npz", "collect_states_actions")
-    pipeline.require("data/diayn/policy.pt", "pretrain_diayn")
-    rec = write(d, made_by={"cpu": record.cpu_model(), "torch_cpu_capability": torch.backends.cpu.get_cpu_capability(),
-                            "commit": record.git("rev-parse", "HEAD") or "unknown"})
+    collect = pipeline.require("data/collect/data.npz", "collect_states_actions")
+    pipeline.require(Path(body.skills_dir) / "policy.pt", body.skills_command)
+    check_body(recorded_body(load_npz(collect)), body.name, f"{collect} (study {study.name})")
+    rec = write(d, diayn_dir=body.skills_dir,
+                made_by={"cpu": record.cpu_model(), "torch_cpu_capability": torch.backends.cpu.get_cpu_capability(),
+                         "commit": record.git("rev-parse", "HEAD") or "unknown", **body_record(body.name)})
     print(f"wrote {d}: {rec['md5']} from " + ", ".join(f"{k} {v}" for k, v in rec["source"].items()))
