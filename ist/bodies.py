@@ -18,9 +18,9 @@ by name. A record written before bodies existed names none and is the cheetah's.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Callable
 
 SOURCE_OBS_DIM = 17  # both bodies: qpos[1:] (8: rootz, rooty, six joint angles) and qvel (9)
-ACTION_DIM = 6
 DEFAULT_BODY = "halfcheetah"
 
 
@@ -97,16 +97,17 @@ class Body:
         """The ``qpos[1]`` the body would read at this torso height above flat ground (the skills' terrain view)."""
         return height_above_ground - self.torso_start_z if self.rootz_relative else height_above_ground
 
-    def healthy(self, pitch: float, height_above_ground: float) -> bool:
+    def healthy(self, pitch: float, height_above_ground: Callable[[], float]) -> bool:
         """The body's own healthy rule: pitch within ``pitch_range`` and, where it has one, height within
-        ``healthy_height`` above the ground beneath the torso."""
+        ``healthy_height`` above the ground beneath the torso (``height_above_ground()``, asked for only then:
+        the cheetah's rule never looks up the terrain)."""
         lo, hi = self.pitch_range
         if not lo < pitch < hi:
             return False
         if self.healthy_height is None:
             return True
         lo, hi = self.healthy_height
-        return lo < height_above_ground < hi
+        return lo < height_above_ground() < hi
 
 
 BODIES: dict[str, Body] = {
@@ -149,9 +150,10 @@ def body_record(body: str) -> dict[str, str]:
     return {} if body == DEFAULT_BODY else {"body": body}
 
 
-def recorded_body(record) -> str | None:
-    """The body a record (a dict, or an npz's arrays) names, None where it names none (the cheetah's)."""
-    got = record.get("body") if hasattr(record, "get") else None
+def recorded_body(record: dict) -> str | None:
+    """The body a record (a dict, or an npz's arrays as ist.io.load_npz gives them) names, None where it names
+    none (the cheetah's)."""
+    got = record.get("body")
     return None if got is None else str(got)
 
 
@@ -177,4 +179,4 @@ def check_body(recorded: str | None, expected: str, what: str) -> None:
     got = DEFAULT_BODY if recorded is None else recorded
     if got != expected:
         raise BodyMismatch(f"{what} was made on body {got}, not {expected}: set body: {got} in params.yaml, or "
-                           f"use {expected}'s own ({BODIES[expected].skills_dir if expected in BODIES else '?'})")
+                           f"remake it on {expected}")

@@ -31,7 +31,7 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-from ist.bodies import DEFAULT_BODY, check_body, get_body
+from ist.bodies import DEFAULT_BODY, body_record, check_body, get_body, recorded_body
 from ist.source import SOURCE_OBS_DIM, make_source
 from ist.rollout import rollout as run_episode
 from ist.sac import SAC, Adam, SACConfig, train
@@ -273,11 +273,16 @@ def alive_steps(make_env: Callable[[int], gym.Env], agent: SAC, n_skills: int, s
     return out
 
 
+def walking_skills(per_skill: list[dict[str, Any]]) -> int:
+    """How many skills (:func:`evaluate_skills`' rows) go forward at >= :data:`WALKING` m/s over their whole
+    :data:`EVAL_STEPS`-step rollout, never falling."""
+    return sum(r["velocity"] >= WALKING and r["steps"] >= EVAL_STEPS for r in per_skill)
+
+
 def walking_metrics(ev: dict[str, Any], alive: list[int]) -> dict[str, float]:
-    """The measures of a body that falls: ``skill<z>_alive_steps`` (:func:`alive_steps`) and ``walking_skills``,
-    the skills that go forward at >= :data:`WALKING` m/s over their whole :data:`EVAL_STEPS`-step rollout."""
+    """The measures of a body that falls: ``skill<z>_alive_steps`` (:func:`alive_steps`) and ``walking_skills``."""
     metrics: dict[str, float] = {f"skill{z}_alive_steps": int(n) for z, n in enumerate(alive)}
-    metrics["walking_skills"] = sum(r["velocity"] >= WALKING and r["steps"] >= EVAL_STEPS for r in ev["per_skill"])
+    metrics["walking_skills"] = walking_skills(ev["per_skill"])
     return metrics
 
 
@@ -316,7 +321,7 @@ def milestone_row(agent: "DIAYNAgent", steps: int, n_skills: int, episodes: int,
     for r in ev["per_skill"]:
         row[f"skill{r['skill']}_distance"] = r["distance"]
     if get_body(body).terminate_unhealthy:
-        row["walking_skills"] = sum(r["velocity"] >= WALKING and r["steps"] >= EVAL_STEPS for r in ev["per_skill"])
+        row["walking_skills"] = walking_skills(ev["per_skill"])
         for r in ev["per_skill"]:
             row[f"skill{r['skill']}_steps"] = r["steps"]
     return row
@@ -378,11 +383,9 @@ def save_skills(path, agent: DIAYNAgent, pre: dict, body: str = DEFAULT_BODY) ->
     from ist.io import save_torch
 
     n = pre["n_skills"]
-    record = {"actor": agent.actor.state_dict(), "n_skills": n, "hidden_sizes": list(pre["hidden_sizes"]),
-              "obs_dim": SOURCE_OBS_DIM + n, "act_dim": agent.act_dim}
-    if body != DEFAULT_BODY:
-        record["body"] = body
-    save_torch(path / "policy.pt", record)
+    save_torch(path / "policy.pt", {"actor": agent.actor.state_dict(), "n_skills": n,
+                                    "hidden_sizes": list(pre["hidden_sizes"]), "obs_dim": SOURCE_OBS_DIM + n,
+                                    "act_dim": agent.act_dim, **body_record(body)})
     save_torch(path / "discriminator.pt", {"state": agent.disc.state_dict(), "config": agent.disc.config})
 
 
@@ -399,7 +402,7 @@ def load_skills(path, *, seed: int = 0, device: str = "auto", body: str | None =
 
     d = load_torch(path / "policy.pt")
     if body is not None:
-        check_body(d.get("body"), body, str(path / "policy.pt"))
+        check_body(recorded_body(d), body, str(path / "policy.pt"))
     if d.get("source") == "authors":
         from ist import authors
 

@@ -111,7 +111,7 @@ __all__ = [
     "SOURCE_OBS_DIM", "TASK_FEATURES", "TASK_OBS_DIM", "TARGET_OBS_DIM", "ENV_NAMES", "ENV_IDS",
     "DEFAULT_GEOMETRY", "DEFAULT_MAX_STEPS", "SKILL_OBS", "validate_geometry", "make", "model_xml", "hurdle_x",
     "ramp_top_x", "ramp_success_x", "HCA_LAYOUTS", "hca_foot_x", "hca_success_x", "slab_ground_height",
-    "skill_observation", "target_id",
+    "skill_observation",
     "HalfCheetahHurdleEnv", "HalfCheetahAscendingEnv", "HalfCheetahUpstairsEnv",
     "Walker2dHurdleEnv", "Walker2dAscendingEnv", "Walker2dUpstairsEnv",
 ]
@@ -121,14 +121,9 @@ TASK_OBS_DIM = len(TASK_FEATURES)
 TARGET_OBS_DIM = SOURCE_OBS_DIM + TASK_OBS_DIM
 TORSO_START_Z = BODIES[DEFAULT_BODY].torso_start_z  # the cheetah's torso starts 0.7 m high (qpos[1] = z - 0.7)
 SKILL_OBS = ("terrain", "world")  # what the skills see of the torso height: see skill_observation
-ENV_IDS = {
-    "hc": "HalfCheetah-v5",
-    "hch": "ist/HalfCheetahHurdle-v0",
-    "hca": "ist/HalfCheetahAscending-v0",
-    "hcu": "ist/HalfCheetahUpstairs-v0",
-}
+ENV_IDS = {"hc": BODIES[DEFAULT_BODY].source_id, **BODIES[DEFAULT_BODY].target_ids}  # the cheetah's
 _MAKE_KEYWORDS = ("max_steps", "render_mode", "width", "height")
-DEFAULT_MAX_STEPS = 500  # the target envs' registered episode cap (the authors' code; PSS used 1000)
+DEFAULT_MAX_STEPS = BODIES[DEFAULT_BODY].target_max_steps  # the cheetah's targets' cap, 500 (the authors'; PSS 1000)
 
 PITCH_RANGE = BODIES[DEFAULT_BODY].pitch_range  # the cheetah's "not flipped"
 SUCCESS_BONUS = {"hch": 500.0, "hca": 1500.0, "hcu": 1500.0}
@@ -301,16 +296,8 @@ def _add_obstacles(world: ET.Element, name: str, g: dict[str, Any], body: str = 
 
 def model_path(name: str, body: str = DEFAULT_BODY, **geometry: Any) -> str:
     """Path of the cached MJCF file of env ``name`` at ``geometry`` on ``body`` (written atomically once)."""
-    stem = name if body == DEFAULT_BODY else f"{get_body(body).model_prefix}-{name}"
-    return source.cached_model_path(stem, model_xml(name, body, **geometry))
+    return source.cached_model_path(source.model_stem(body, name), model_xml(name, body, **geometry))
 
-
-def target_id(family: str, body: str = DEFAULT_BODY) -> str:
-    """The Gymnasium id of target ``family`` on ``body`` (``ENV_IDS`` holds the cheetah's)."""
-    ids = get_body(body).target_ids
-    if family not in ids:
-        raise ValueError(f"target family must be one of {', '.join(ids)}, got {family!r}")
-    return ids[family]
 
 
 # --------------------------------------------------------------------------- skills' view
@@ -400,8 +387,9 @@ class _TargetEnv:
     # task -------------------------------------------------------------------
     def _not_flipped(self) -> bool:
         """The body's healthy rule (:meth:`ist.bodies.Body.healthy`): the cheetah's "not flipped"."""
-        x = float(self.data.qpos[0])
-        height = self.body.torso_z(float(self.data.qpos[1])) - self.ground_height(x)
+        def height() -> float:
+            return self.body.torso_z(float(self.data.qpos[1])) - self.ground_height(float(self.data.qpos[0]))
+
         return self.body.healthy(float(self.data.qpos[2]), height)
 
     def _reached(self) -> bool:

@@ -420,9 +420,10 @@ def _check_envs(values: Any, body: str = DEFAULT_BODY, prefix: str | None = None
         raise ParamError(f"envs must map each of {', '.join(FAMILIES)} to {{levels: [...]}}, got {values!r}")
     blocks = {b: values[b] for b in BODY_NAMES if b in values}
     for b, block in blocks.items():  # each body's own block is checked whichever body runs
-        if b == DEFAULT_BODY or not isinstance(block, dict) or _check_envs(block, b, f"envs.{b}") is None:
+        if b == DEFAULT_BODY or not isinstance(block, dict):
             raise ParamError(f"envs.{b} must map each of {', '.join(FAMILIES)} to {{levels: [...]}} (the levels of body "
                              f"{b}; the cheetah's are envs.<family>), got {block!r}")
+        _check_envs(block, b, f"envs.{b}")
     prefix = prefix or (f"envs.{body}" if body in blocks else "envs")
     values = blocks[body] if body in blocks else {f: v for f, v in values.items() if f not in BODY_NAMES}
     out = {}

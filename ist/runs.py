@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from ist import executor, pipeline, transfer
-from ist.bodies import DEFAULT_BODY, body_of
+from ist.bodies import DEFAULT_BODY, body_of, body_record
 from ist.io import write_json, write_tsv
 from ist.methods import REGISTRY
 from ist.params import ParamError, level_name, target_levels
@@ -82,9 +82,7 @@ def method_jobs(method: str, params: dict, stage: str = "transfer",
     kwargs: dict[str, Any] = {"device": params["device"], "compile": params["compile"]}
     if REGISTRY[method].skills == "zero":  # IST's |Z^| skills, every action 0: no skills to read, no inputs to bound
         kwargs["bias_skills"] = bias_skills(params)
-    keyed = [] if body.name == DEFAULT_BODY else [body.name]
-    if keyed:
-        kwargs["body"] = body.name
+    kwargs.update(body_record(body.name))  # another body than the cheetah's: run_population's body, and the key
     if method in BOUNDED:  # the skills' input bound, from the key states S~ (picklable: it travels to Ray tasks)
         if inputs_dir is None:
             states = pipeline.require(*KEY_STATES)
@@ -96,7 +94,7 @@ def method_jobs(method: str, params: dict, stage: str = "transfer",
     runs = plan(params)
     jobs = executor.shard_jobs(method, runs, tp, dirs=dirs, kwargs=kwargs,
                                checkpoint=lambda part: pipeline.checkpoint_path(stage, method, part, tp, upstream,
-                                                                                *keyed))
+                                                                                *body_record(body.name).values()))
     return runs, jobs
 
 

@@ -34,8 +34,6 @@ import mujoco  # noqa: E402
 
 from ist.bodies import DEFAULT_BODY, SOURCE_OBS_DIM, get_body  # noqa: E402,F401
 
-SOURCE_ID = "HalfCheetah-v5"
-HC_MAX_STEPS = 1000  # HalfCheetah-v5's registered cap
 
 
 def stock_xml_path(body: str = DEFAULT_BODY) -> Path:
@@ -82,6 +80,12 @@ def body_xml(body: str, name: str, add_world: Callable[[ET.Element], None] | Non
     return ET.tostring(root, encoding="unicode")
 
 
+def model_stem(body: str, name: str) -> str:
+    """The cache name of env ``name``'s model on ``body``: the cheetah's as before bodies, ``<prefix>-<name>``
+    for another."""
+    return name if body == DEFAULT_BODY else f"{get_body(body).model_prefix}-{name}"
+
+
 def _cache_dir() -> Path:
     env_dir = os.environ.get("IST_CACHE_DIR")
     uid = os.getuid() if hasattr(os, "getuid") else 0
@@ -113,6 +117,6 @@ def make_source(max_steps: int | None = None, body: str = DEFAULT_BODY, **kwargs
     other keywords (``render_mode``, ``width``, ``height``) go to ``gymnasium.make``.
     """
     b = get_body(body)
-    xml = cached_model_path(f"{b.model_prefix}-hc" if body != DEFAULT_BODY else "hc", body_xml(body, "hc"))
+    xml = cached_model_path(model_stem(body, "hc"), body_xml(body, "hc"))
     return gymnasium.make(b.source_id, xml_file=xml, camera_name="track",
                           max_episode_steps=b.source_max_steps if max_steps is None else int(max_steps), **kwargs)

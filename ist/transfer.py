@@ -39,7 +39,7 @@ import numpy as np
 import torch
 
 from ist import envs, methods
-from ist.bodies import DEFAULT_BODY, check_body
+from ist.bodies import DEFAULT_BODY, body_record, check_body, recorded_body
 from ist.params import ALL_METHODS, level_name
 from ist.rollout import rollout
 from ist.sac import SAC, PopulationSAC, SACConfig, train_population
@@ -429,9 +429,8 @@ def run_population(method: str, runs: Sequence[tuple[str, dict, int]], tp: dict,
             "mean_return": float(np.mean([e["return"] for e in log])) if log else float("nan"),
             "steps": result.steps, "updates_per_s": result.updates_per_s, "members": len(runs),
             "max_steps": max_steps, "run_seed": member_seed,
+            **body_record(body),  # the cheetah's runs name no body, as before bodies existed
         }
-        if body != DEFAULT_BODY:  # the cheetah's runs name no body, as before bodies existed
-            row["body"] = body
         if wrapped:
             row.update(extremes)
             mean_rows = evaluate(env, member, tp["eval_episodes"], seed=10_000 + member_seed, mean_skills=True)
@@ -461,10 +460,8 @@ def save_policy(path: str | Path, agent: SAC | dict, method: str, family: str, g
     from ist.io import save_torch
 
     state = agent if isinstance(agent, dict) else policy_state(agent)
-    record = {**state, "method": method, "family": family, "geometry": dict(geometry), "max_steps": max_steps}
-    if body != DEFAULT_BODY:
-        record["body"] = body
-    save_torch(path, record)
+    save_torch(path, {**state, "method": method, "family": family, "geometry": dict(geometry), "max_steps": max_steps,
+                      **body_record(body)})
 
 
 def load_policy(path: str | Path, device: str = "cpu", body: str | None = None) -> tuple[SAC, dict]:
@@ -473,7 +470,7 @@ def load_policy(path: str | Path, device: str = "cpu", body: str | None = None) 
 
     d = load_torch(path)
     if body is not None:
-        check_body(d.get("body"), body, str(path))
+        check_body(recorded_body(d), body, str(path))
     agent = SAC(d["obs_dim"], d["act_dim"], SACConfig(hidden_sizes=tuple(d["hidden_sizes"]), buffer_size=1,
                                                         compile=False, device=device))
     agent.actor.load_state_dict(d["actor"])

@@ -16,7 +16,7 @@ import sys
 from pathlib import Path
 
 from ist import authors, diayn, pipeline
-from ist.bodies import BODY_NAMES, DEFAULT_BODY, get_body
+from ist.bodies import BODY_NAMES, DEFAULT_BODY, body_record, get_body
 from ist.io import read_json, save_torch, write_json, write_tsv
 from ist.params import ParamError, load
 
@@ -55,7 +55,7 @@ def main(body_name: str = DEFAULT_BODY) -> None:
     n, episodes = pre["n_skills"], pre["eval_episodes"]
     out_dir, reports = Path(body.skills_dir), body.diayn_reports
     # keyed by the cheetah's stage (the same script and modules: its deps give the code digest) and the body
-    ckpt = pipeline.checkpoint_path("pretrain_diayn", pre, seed, *([] if body.name == DEFAULT_BODY else [body.name]))
+    ckpt = pipeline.checkpoint_path("pretrain_diayn", pre, seed, *body_record(body.name).values())
     # Train to each milestone in turn (each resumes the last), measuring the skills there; the rows
     # measured so far outlive an interruption beside the checkpoint.
     measured = ckpt.with_name(ckpt.stem + "-milestones.json")

@@ -109,6 +109,7 @@ def command(params_path: str | Path, out: str | Path, seeds: Sequence[int], step
     :func:`hurdle_rates` of every seed's final policy; writes the files of the module doc, returns hurdles.csv's
     rows."""
     import pandas as pd
+    import yaml
 
     from ist import transfer
     from ist.bodies import body_of
@@ -117,10 +118,9 @@ def command(params_path: str | Path, out: str | Path, seeds: Sequence[int], step
     from ist.study import record
 
     params_path = Path(params_path)
-    try:
-        params = load_study(params_path)
-    except ParamError:
-        params = load(params_path)
+    # a study's own params file has a study group; params.yaml (or a copy of it) has none
+    raw = yaml.safe_load(params_path.read_text()) if params_path.exists() else None  # load names a missing file
+    params = (load_study if isinstance(raw, dict) and "study" in raw else load)(params_path)
     body = body_of(params)
     if not body.terminate_unhealthy:
         raise ParamError(f"ist study flat measures a body that falls; body: {body.name} never ends an episode")
