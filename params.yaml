@@ -47,6 +47,7 @@ pretrain_walker2d: # DIAYN on Walker2d-v5 (stage pretrain_diayn_walker2d; skills
   q_lr: 0.0003
   disc_lr: 0.0003
   disc_features: x_velocity  # what tells the skills apart: how fast the torso goes forward
+  healthy_reward: 1.0    # + Walker2d-v5's healthy reward on each step that does not fall (docs/skills.md)
   batch_size: 256
   buffer_size: 600000
   learning_starts: 5000

@@ -10,7 +10,10 @@ original DIAYN:
 
     r = log q(z | f(s')) - log p(z),   p(z) uniform = 1/|Z|
 
-so a perfect discriminator pays log |Z| per step and a uniform one pays 0. SAC's entropy
+so a perfect discriminator pays log |Z| per step and a uniform one pays 0. ``healthy_reward`` (a
+``pretrain`` key, default 0) adds a fixed amount to every transition that does not end the episode
+by a fall, as Walker2d-v5's own healthy reward does; on the cheetah, which never falls, it is left
+at 0 and the update is the paper's DIAYN. SAC's entropy
 term (Eq. 1) is the fixed scale ``alpha``. The discriminator step, the rewards and the SAC update
 are one compiled graph (benchmarks/diayn_update.py).
 
@@ -126,7 +129,8 @@ class DIAYNAgent(SAC):
     ``config.compile``, no host synchronisation):
 
     1. the discriminator's logits q(z|f(s')) on the batch's next states;
-    2. the DIAYN rewards of Eq. 2 from those logits (the env's reward in the buffer is ignored);
+    2. the DIAYN rewards of Eq. 2 from those logits (the env's reward in the buffer is ignored), plus
+       ``healthy_reward`` on every transition that does not end in a fall;
     3. one Adam step of the discriminator on the cross-entropy of the batch's skills;
     4. the SAC update (:meth:`ist.sac.SAC._update_step`) on the relabelled batch.
 
@@ -137,9 +141,10 @@ class DIAYNAgent(SAC):
     """
 
     def __init__(self, obs_dim: int, act_dim: int, config: SACConfig, seed: int, disc: "Discriminator",
-                 disc_lr: float = 3e-4) -> None:
+                 disc_lr: float = 3e-4, healthy_reward: float = 0.0) -> None:
         super().__init__(obs_dim, act_dim, config, seed=seed)
         self.disc = disc.to(self.device)
+        self.healthy_reward = float(healthy_reward)
         self.n_skills = disc.config["n_skills"]
         self.disc_opt = Adam(list(self.disc.parameters()), lr=disc_lr)
         self.accuracy = torch.zeros((), device=self.device)
@@ -152,6 +157,8 @@ class DIAYNAgent(SAC):
         with torch.no_grad():
             self.accuracy.mul_(0.99).add_(0.01 * (logits.argmax(-1) == z).float().mean())
             rew = diayn_reward(logits.detach(), z)
+            if self.healthy_reward:  # a Python branch: with 0 the graph is the paper's DIAYN, unchanged
+                rew = rew + self.healthy_reward * (1.0 - terminated)
         out = SAC._update_step(self, obs, act, rew, next_obs, terminated, noise_next, noise_pi, mask)
         out["disc_loss"] = disc_loss.detach()
         out["diayn_reward"] = rew.mean()
@@ -358,7 +365,7 @@ def train_diayn(pre: dict, *, seed: int, device: str = "auto", compile: bool = T
         torch.manual_seed(seed)  # the discriminator's initial weights
         disc = Discriminator(n, pre["disc_hidden_sizes"], features=pre.get("disc_features", "full"))
     agent = DIAYNAgent(SOURCE_OBS_DIM + n, env.action_space.shape[0], sac_config(pre, device, compile), seed=seed,
-                       disc=disc, disc_lr=pre["disc_lr"])
+                       disc=disc, disc_lr=pre["disc_lr"], healthy_reward=pre.get("healthy_reward", 0.0))
 
     def on_episode_end(episodes: list[dict]) -> bool:
         episodes[-1]["disc_accuracy"] = float(agent.accuracy)

@@ -217,6 +217,16 @@ def _object_store_memory(key: str, v: Any) -> int | None:
     return v
 
 
+class Optional:
+    """A key a section may leave out: its rule, and the value a missing key takes (``_check_section``)."""
+
+    def __init__(self, rule: Callable[[str, Any], Any], default: Any) -> None:
+        self.rule, self.default = rule, default
+
+    def __call__(self, key: str, v: Any) -> Any:
+        return self.rule(key, v)
+
+
 PRETRAIN_SCHEMA: dict[str, Any] = {  # DIAYN's keys, for every body (pretrain, pretrain_walker2d)
         "source": _choice(*SOURCES),
         "n_skills": _int(2),
@@ -229,6 +239,7 @@ PRETRAIN_SCHEMA: dict[str, Any] = {  # DIAYN's keys, for every body (pretrain, p
         "q_lr": _float(0, lo_open=True),
         "disc_lr": _float(0, lo_open=True),
         "disc_features": _choice(*DISC_FEATURES),
+        "healthy_reward": Optional(_float(0), 0.0),  # added to DIAYN's reward on each step that does not fall
         "batch_size": _int(1, MAX_BATCH_SIZE),
         "buffer_size": _int(1, MAX_BUFFER_SIZE),
         "learning_starts": _int(0),
@@ -310,16 +321,6 @@ SCHEMA: dict[str, Any] = {
 #: these groups of SCHEMA at the values its units ran at, and the study's own group.
 STUDY_GROUPS = ("seed", "device", "compile", "body", "transfer", "envs")
 OPTIONAL_TOP = {"body": DEFAULT_BODY}  # top-level keys a file may leave out (a study's from before bodies)
-class Optional:
-    """A key a section may leave out: its rule, and the value a missing key takes (``_check_section``)."""
-
-    def __init__(self, rule: Callable[[str, Any], Any], default: Any) -> None:
-        self.rule, self.default = rule, default
-
-    def __call__(self, key: str, v: Any) -> Any:
-        return self.rule(key, v)
-
-
 def _or_null(rule: Callable[[str, Any], Any]) -> Callable[[str, Any], Any]:
     """``rule``, or null (None) where the key is switched off."""
     return lambda key, v: None if v is None else rule(key, v)

@@ -39,7 +39,7 @@ def test_skill_env_appends_onehot_and_draws_skills_reproducibly():
     env.close()
 
 
-def _agent(compile: bool, n: int = 3, features: str = "full", seed: int = 0):
+def _agent(compile: bool, n: int = 3, features: str = "full", seed: int = 0, healthy_reward: float = 0.0):
     from ist.diayn import DIAYNAgent
     from ist.sac import SACConfig
 
@@ -48,10 +48,10 @@ def _agent(compile: bool, n: int = 3, features: str = "full", seed: int = 0):
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(seed)
         disc = Discriminator(n, [32], features=features)
-    return DIAYNAgent(17 + n, 6, cfg, seed=seed, disc=disc, disc_lr=1e-2)
+    return DIAYNAgent(17 + n, 6, cfg, seed=seed, disc=disc, disc_lr=1e-2, healthy_reward=healthy_reward)
 
 
-def _fill(agent, n: int, count: int = 256, seed: int = 0):
+def _fill(agent, n: int, count: int = 256, seed: int = 0, fell=lambda z: False):
     """Transitions whose skill z lives at next_obs[0] = 3 z (and at the torso vx, obs[8], = z)."""
     rng = np.random.default_rng(seed)
     for _ in range(count):
@@ -61,7 +61,7 @@ def _fill(agent, n: int, count: int = 256, seed: int = 0):
         nxt[0] += 3.0 * z
         nxt[8] += z
         agent.buffer.add(np.concatenate([rng.normal(0, 1, 17), onehot]), rng.uniform(-1, 1, 6), 123.0,
-                         np.concatenate([nxt, onehot]), False)
+                         np.concatenate([nxt, onehot]), fell(z))
 
 
 def test_diayn_step_trains_discriminator_towards_separable_skills_and_replaces_rewards():
@@ -74,6 +74,25 @@ def test_diayn_step_trains_discriminator_towards_separable_skills_and_replaces_r
     assert float(first["diayn_reward"]) < 0.5 * math.log(n)
     assert float(out["diayn_reward"]) > 0.9 * math.log(n)  # near log|Z|: the skills are told apart
     assert float(agent.accuracy) > 0.5  # the EMA of the training accuracy has moved towards 1
+
+
+@pytest.mark.parametrize("compile", [False, True])
+def test_healthy_reward_is_paid_on_every_step_that_does_not_fall_and_on_no_fall(compile):
+    """DIAYN's reward plus healthy_reward * (1 - terminated): the same batch with and without it differs by
+    exactly that, so a skill that falls forgoes it; every transition falls: nothing is added."""
+    n, bonus = 3, 0.7
+    for fell, paid in ((lambda z: False, bonus), (lambda z: True, 0.0)):
+        plain, healthy = _agent(compile, n), _agent(compile, n, healthy_reward=bonus)
+        for a in (plain, healthy):
+            _fill(a, n, fell=fell)
+        p, h = plain.update(), healthy.update()
+        assert float(h["diayn_reward"]) - float(p["diayn_reward"]) == pytest.approx(paid, abs=1e-5)
+        assert float(h["disc_loss"]) == pytest.approx(float(p["disc_loss"]), abs=1e-6)  # the discriminator alike
+    plain, healthy = _agent(False, n), _agent(False, n, healthy_reward=bonus)
+    for a in (plain, healthy):
+        _fill(a, n, fell=lambda z: z == 0)  # skill 0 falls on every step: the others earn the bonus
+    p, h = plain.update(), healthy.update()
+    assert 0.0 < float(h["diayn_reward"]) - float(p["diayn_reward"]) < bonus
 
 
 def test_compiled_diayn_step_matches_eager_and_a_plain_reference():

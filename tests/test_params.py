@@ -272,6 +272,7 @@ def test_the_body_picks_its_levels_and_its_skills_group():
     ("pretrain.source", "authors", r"^pretrain\.source: authors imports the authors' skills, which are HalfCheetah's "
                                    r"alone: with body: walker2d use pretrain\.source: diayn"),
     ("pretrain_walker2d.source", "authors", r"^pretrain_walker2d\.source must be one of diayn; got 'authors'$"),
+    ("pretrain_walker2d.healthy_reward", -1.0, r"^pretrain_walker2d\.healthy_reward must be a .*-1\.0$"),
     ("envs.walker2d.hch", {"levels": [{"d": 2.2, "h": 1.5}]},
      r"^envs\.walker2d\.hch\.levels\[0\]: hch: h must be in \(0, 1\] m, got 1\.5$"),
     ("envs.walker2d.hcx", {"levels": [{"h": 0.1}]}, r"^envs\.walker2d\.hcx is not a target family"),
