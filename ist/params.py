@@ -30,9 +30,7 @@ class ParamError(ValueError):
 
 def _int(lo: int | None = None, hi: int | None = None) -> Callable[[str, Any], int]:
     def check(key: str, v: Any) -> int:
-        if isinstance(v, bool) or not isinstance(v, int):
-            raise ParamError(f"{key} must be an integer{_range(lo, hi)}, got {v!r}")
-        if (lo is not None and v < lo) or (hi is not None and v > hi):
+        if isinstance(v, bool) or not isinstance(v, int) or (lo is not None and v < lo) or (hi is not None and v > hi):
             raise ParamError(f"{key} must be an integer{_range(lo, hi)}, got {v!r}")
         return v
     return check
@@ -184,11 +182,8 @@ def _method_subset(key: str, v: Any) -> list[str]:
 
 
 def _level_names(key: str, v: Any) -> list[str]:
-    """A non-empty list of distinct level names (study.arm_levels).
-
-    Not checked against ``envs`` here: :func:`ist.study.plan.units` refuses an arm level that the
-    study's envs lack.
-    """
+    """A non-empty list of distinct level names (study.arm_levels); :func:`ist.study.plan.units` checks them
+    against the study's envs."""
     if not isinstance(v, list) or not v or any(not isinstance(n, str) for n in v) or len(set(v)) != len(v):
         raise ParamError(f"{key} must be a non-empty list of distinct level names such as hch_d2.2_h0.3, got {v!r}")
     return v
@@ -215,6 +210,11 @@ def _object_store_memory(key: str, v: Any) -> int | None:
         raise ParamError(f"{key} must be null (Ray's default) or an integer >= {RAY_MIN_OBJECT_STORE} (bytes), "
                          f"got {v!r}")
     return v
+
+
+def _or_null(rule: Callable[[str, Any], Any]) -> Callable[[str, Any], Any]:
+    """``rule``, or null (None) where the key is switched off."""
+    return lambda key, v: None if v is None else rule(key, v)
 
 
 class Optional:
@@ -287,6 +287,9 @@ SCHEMA: dict[str, Any] = {
         "methods": _methods,
         "seeds": _seeds,
         "episodes": _int(1),
+        # the most env steps a run takes (null: episodes x the cap alone); a run ends at whichever comes first,
+        # and its rate counts the episodes it finished: a budget in steps for a body whose episodes end when it falls
+        "steps": Optional(_or_null(_int(1)), None),
         "eval_episodes": _int(0),
         "max_steps": _max_steps,
         "hidden_sizes": _sizes,
@@ -321,9 +324,6 @@ SCHEMA: dict[str, Any] = {
 #: these groups of SCHEMA at the values its units ran at, and the study's own group.
 STUDY_GROUPS = ("seed", "device", "compile", "body", "transfer", "envs")
 OPTIONAL_TOP = {"body": DEFAULT_BODY}  # top-level keys a file may leave out (a study's from before bodies)
-def _or_null(rule: Callable[[str, Any], Any]) -> Callable[[str, Any], Any]:
-    """``rule``, or null (None) where the key is switched off."""
-    return lambda key, v: None if v is None else rule(key, v)
 
 
 def _budget(key: str, v: Any) -> list[dict] | None:
@@ -376,7 +376,8 @@ STUDY_SCHEMA: dict[str, Any] = {
         "arm_alpha": _or_null(_float(0, lo_open=True)),  # null: no temperature arm
         "arm_levels": _or_null(_level_names),  # the levels of the temperature arm, by name (level_name)
         "threads": _int(1),
-        "by_level": _method_subset,  # methods whose units train one population a level (ist.study.plan.Unit)
+        "by_level": _method_subset,
+        "steps": Optional(_or_null(_int(1)), None),  # each run's env-step budget (transfer.steps); null: none  # methods whose units train one population a level (ist.study.plan.Unit)
         "budget": Optional(_budget, None),  # units at another number of episodes (episodes-<n>/ below the runs)
         "reuse": Optional(_reuse, {}),  # methods whose runs come from another study, e.g. {sac: first}
         "slab": Optional(_layout_group, None),  # methods on HCA levels laid out as the authors' slab
@@ -528,10 +529,12 @@ def _check_across(out: dict) -> None:
     tp = out["transfer"]
     cap, method = min((tp["max_steps"][m], m) for m in tp["methods"])
     budget = tp["episodes"] * cap  # env steps, at most (success ends an episode early)
+    what = f"transfer.episodes x transfer.max_steps.{method} = {tp['episodes']} x {cap}"
+    if tp.get("steps") is not None and tp["steps"] < budget:
+        budget, what = tp["steps"], "transfer.steps"
     if budget <= tp["learning_starts"]:
         raise ParamError(
-            f"transfer.learning_starts must be < transfer.episodes x transfer.max_steps.{method} = "
-            f"{tp['episodes']} x {cap} = {budget}, the most env steps a {method} run takes "
+            f"transfer.learning_starts must be < {what} = {budget}, the most env steps a {method} run takes "
             f"(SAC makes no update before learning_starts), got {tp['learning_starts']}")
     n_levels = sum(len(out["envs"][fam]["levels"]) for fam in families(out))
     runs = n_levels * len(tp["seeds"])

@@ -374,6 +374,12 @@ def run_seed(seed: int, level: str) -> int:
     return int(np.random.SeedSequence([int(seed), zlib.crc32(level.encode())]).generate_state(1)[0] & 0x7FFFFFFF)
 
 
+def run_steps(tp: dict, max_steps: int) -> int:
+    """The most env steps a run takes: ``episodes`` x the cap, or ``tp['steps']`` where that is fewer."""
+    full = tp["episodes"] * max_steps
+    return full if tp.get("steps") is None else min(full, tp["steps"])
+
+
 def run_population(method: str, runs: Sequence[tuple[str, dict, int]], tp: dict, *, inputs: InputBound | None = None,
                    skills_dir=None, diayn_dir=None, device: str = "auto", compile: bool = True,
                    checkpoint_path=None, progress: str | None = None, bias_skills: int = 3,
@@ -382,8 +388,9 @@ def run_population(method: str, runs: Sequence[tuple[str, dict, int]], tp: dict,
 
     ``runs`` lists ``(family, geometry, seed)``; member ``i`` trains on its own env, its generators
     seeded by ``run_seed(seed, level)``, exactly as a run alone would (up to float rounding):
-    ``tp['episodes']`` training episodes of at most ``tp['max_steps'][method]`` steps, then
-    ``tp['eval_episodes']`` evaluation episodes. The members' skills are one network, evaluated
+    ``tp['episodes']`` training episodes of at most ``tp['max_steps'][method]`` steps (or, with
+    ``tp['steps']`` set, until that many env steps, whichever comes first: an episode cut short by the
+    budget is not counted), then ``tp['eval_episodes']`` evaluation episodes. The members' skills are one network, evaluated
     for all members in one forward a step, on :func:`ist.envs.skill_observation` (``tp['skill_obs']``)
     bounded by ``inputs`` (:func:`source_state_bound`; needed by ist, pst, pss). Returns one dict a
     run: the member as a one-learner agent, the per-episode training log, the evaluation log (the
@@ -408,7 +415,7 @@ def run_population(method: str, runs: Sequence[tuple[str, dict, int]], tp: dict,
     agent = PopulationSAC(obs_dim, act_dim, sac_config(tp, device, compile), seeds=seeds)
     episodes = tp["episodes"]
     before_step = (lambda live: batch_skill_actions(envs_, live)) if skills is not None else None
-    results = train_population(envs_, agent, episodes * max_steps, checkpoint_path=checkpoint_path,
+    results = train_population(envs_, agent, run_steps(tp, max_steps), checkpoint_path=checkpoint_path,
                                checkpoint_every=tp["checkpoint_every"], episode_info_keys=("success",),
                                progress=progress, stop=lambda eps: len(eps) >= episodes, before_step=before_step)
     out = []

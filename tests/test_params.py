@@ -173,6 +173,16 @@ def test_transfer_budget_must_pass_learning_starts():
     with pytest.raises(ParamError, match=r"transfer\.max_steps\.sac = 3 x 100 = 300"):
         validate(_with("transfer.episodes", 3, "transfer.learning_starts", 300, "transfer.max_steps", caps))
     validate(_with("transfer.episodes", 3, "transfer.learning_starts", 299, "transfer.max_steps", caps))
+    # a step budget below the episodes' decides instead; above them, the episodes do
+    with pytest.raises(ParamError, match=r"^transfer\.learning_starts must be < transfer\.steps = 256, the most env "
+                                         r"steps an? ist run takes"):
+        validate(_with("transfer.steps", 256, "transfer.learning_starts", 256))
+    validate(_with("transfer.steps", 257, "transfer.learning_starts", 256))
+    assert validate(_with("transfer.steps", 10**9))["transfer"]["steps"] == 10**9
+    assert validate(copy.deepcopy(PARAMS))["transfer"]["steps"] is None  # absent: no step budget, as before the key existed
+    for bad in (0, 2.5, "1e5"):
+        with pytest.raises(ParamError, match=r"^transfer\.steps must be an integer >= 1"):
+            validate(_with("transfer.steps", bad))
 
 
 def test_max_steps_is_always_a_mapping_of_every_method():

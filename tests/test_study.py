@@ -285,6 +285,20 @@ def test_estimate_minutes_on_known_numbers(params):
         study.estimate_minutes(ist, 0)
 
 
+def test_a_step_budget_reaches_the_units_params_and_bounds(params):
+    """study.steps: every unit trains each run to at most that many env steps (transfer.steps), and its time bound
+    counts those instead of every episode at its cap; absent, the units' params are as before the key existed."""
+    assert params["study"]["steps"] is None and "steps" not in plan.find_unit(params, "auto-ist-hch").transfer_params
+    budgeted = {**params, "study": {**params["study"], "steps": 20_000}}
+    ist = plan.find_unit(budgeted, "auto-ist-hch")
+    assert ist.transfer_params["steps"] == 20_000 and ist.run_steps == 20_000
+    assert plan.unit_params(budgeted, ist)["transfer"]["steps"] == 20_000
+    # 9 members x (20,000 + 2 x 5 evaluation episodes x 500 steps) = 225,000 member steps; at 250/s: 15 min
+    assert study.estimate_minutes(ist, 250, overhead_minutes=0) == pytest.approx(15.0)
+    huge = plan.find_unit({**params, "study": {**params["study"], "steps": 10**9}}, "auto-ist-hch")
+    assert huge.run_steps == 150 * 500  # the episodes end it first
+
+
 def test_format_alpha():
     assert study.format_alpha("auto") == "auto" and study.format_alpha(0.5) == "0.5"
     assert study.format_alpha("0.50") == "0.5" and study.alpha_dir(0.5) == "alpha-0.5"

@@ -242,6 +242,30 @@ def test_runs_trained_as_one_population_match_runs_alone(method, tmp_path):
             torch.testing.assert_close(r["agent"].actor.state_dict()[name], p, rtol=wtol, atol=wtol)
 
 
+@pytest.mark.parametrize("body", ["halfcheetah", "walker2d"])
+def test_a_step_budget_ends_the_run_there_and_counts_only_finished_episodes(body):
+    """transfer.steps: the run stops at that many env steps; the episode it cuts short is not counted, and the
+    episodes before it are those of the run without a budget (the budget changes nothing until it ends)."""
+    from ist.transfer import run, run_steps
+
+    episodes = 6 if body == "halfcheetah" else 40  # the walker's early episodes last a few dozen steps
+    tp = {"episodes": episodes, "eval_episodes": 0, "max_steps": 100, "hidden_sizes": [32, 32], "lr": 1e-3,
+          "gamma": 0.99, "tau": 0.02, "batch_size": 16, "buffer_size": 5000, "learning_starts": 20, "alpha": "auto",
+          "checkpoint_every": 10000, "dtype": "float32", "skill_obs": "terrain"}
+    assert run_steps(tp, 100) == 100 * episodes and run_steps({**tp, "steps": 250}, 100) == 250
+    assert run_steps({**tp, "steps": 10_000}, 100) == 100 * episodes  # the episodes end it first
+    full = run("sac", "hch", {"d": 2.2, "h": 0.3}, 0, tp, device="cpu", compile=False, body=body)
+    cut = run("sac", "hch", {"d": 2.2, "h": 0.3}, 0, {**tp, "steps": 250}, device="cpu", compile=False, body=body)
+    lengths = [e["length"] for e in cut["episodes"]]
+    assert cut["steps"] == 250 and sum(lengths) <= 250
+    assert [e["return"] for e in cut["episodes"]] == [e["return"] for e in full["episodes"][:len(lengths)]]
+    assert sum(lengths) + full["episodes"][len(lengths)]["length"] > 250  # the next episode was cut short
+    if body == "halfcheetah":  # the cheetah never falls: two whole 100-step episodes, the third cut at 50
+        assert lengths == [100, 100]
+    else:  # the walker falls within a few dozen steps under early actions: more, shorter episodes
+        assert len(lengths) > 2 and cut["success_rate"] == sum(e["success"] for e in cut["episodes"]) / len(lengths)
+
+
 def _unbounded_inputs() -> InputBound:
     return InputBound(np.zeros(17), np.ones(17), float("inf"))
 

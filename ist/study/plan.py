@@ -100,6 +100,7 @@ class Unit:
     shards: int = 1
     budget: bool = False  # a unit of study.budget (its own episodes), below episodes-<n>/
     layout: str | None = None  # study.slab's units: the HCA layout their levels have (their directory's suffix)
+    steps: int | None = None  # study.steps: each run's env-step budget beside its episodes (None: episodes alone)
 
     @property
     def path(self) -> str:
@@ -119,7 +120,15 @@ class Unit:
                                "episodes": self.episodes, "shards": self.shards, "threads": self.threads}
         if self.alpha != "auto":
             out["alpha"] = float(self.alpha)
+        if self.steps is not None:
+            out["steps"] = self.steps
         return out
+
+    @property
+    def run_steps(self) -> int:
+        """The most env steps one of its runs trains: every episode at its cap, or ``steps`` where fewer."""
+        full = self.episodes * self.max_steps
+        return full if self.steps is None else min(full, self.steps)
 
 
 def episode_cap(tp: Mapping[str, Any], method: str) -> int:
@@ -195,7 +204,7 @@ def units(params: Mapping[str, Any], *, seeds: Sequence[int] | None = None, epis
                             max_steps=episode_cap(tp, m), eval_episodes=int(tp.get("eval_episodes", 5)),
                             evals=1 if m == "sac" else 2, threads=threads,
                             shards=len(levels) if m in by_level and not is_budget and not layout else 1,
-                            budget=is_budget, layout=layout))
+                            budget=is_budget, layout=layout, steps=st.get("steps")))
     return out
 
 
@@ -225,12 +234,12 @@ def estimate_minutes(unit: Unit, member_steps_per_s: float = MEASURED_MEMBER_STE
     """An upper bound of a unit's wall-clock minutes at ``member_steps_per_s``.
 
     Every training episode is counted at its full cap (success ends episodes early, so real runs
-    take less), plus the evaluation episodes (``evals`` x ``eval_episodes`` a run, also at the cap,
+    take less), or the run's ``steps`` budget where that is less, plus the evaluation episodes (``evals`` x ``eval_episodes`` a run, also at the cap,
     counted at the training rate though they make no updates), plus ``overhead_minutes`` (compiling
     the update: about 35 s cold, 5 s from torch's cache; loading; writing). The default rate is a unit's
     at 1 thread beside another unit on the study's AMX CPU; a CPU without AMX is about 2x slower.
     """
     if member_steps_per_s <= 0:
         raise ValueError(f"member_steps_per_s must be > 0, got {member_steps_per_s}")
-    steps = unit.members * (unit.episodes + unit.evals * unit.eval_episodes) * unit.max_steps
+    steps = unit.members * (unit.run_steps + unit.evals * unit.eval_episodes * unit.max_steps)
     return steps / member_steps_per_s / 60.0 + overhead_minutes
