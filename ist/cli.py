@@ -148,8 +148,8 @@ def _args_flat(p):
     p.add_argument("--seeds", type=int, nargs="+", default=[0], metavar="S", help="seeds (default 0)")
     p.add_argument("--steps", type=int, default=300_000, help="env steps a seed (default 300000)")
     p.add_argument("--d", type=float, default=2.2, help="the hurdles' finish line (m, default 2.2)")
-    p.add_argument("--heights", type=float, nargs="+", default=[0.05, 0.1, 0.15, 0.2, 0.25, 0.3], metavar="H",
-                   help="hurdle heights to try the final policy on (m)")
+    p.add_argument("--heights", type=float, nargs="+", default=[0.0, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3], metavar="H",
+                   help="hurdle heights to try the final policy on (m; 0: flat ground)")
     p.add_argument("--episodes", type=int, default=20, help="episodes a height and seed (default 20)")
 
 

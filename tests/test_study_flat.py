@@ -47,9 +47,23 @@ def test_an_untrained_walker_falls_and_never_walks_nor_passes_a_hurdle(tmp_path)
     agent, rows = flat.train_flat(_tiny_params(), seed=0, steps=300, progress=None, checkpoint=False)
     assert rows and rows[-1]["step"] <= 300 and all(r["length"] < flat.WALK_STEPS for r in rows)  # it falls
     assert flat.walking_step(rows) is None
-    rates = flat.hurdle_rates(agent, "walker2d", 2.2, [0.1, 0.3], episodes=2, seed=0, max_steps=200)
-    assert [(r["h"], r["episodes"]) for r in rates] == [(0.1, 2), (0.3, 2)]
-    assert all(r["success_rate"] == 0.0 for r in rates)  # 300 steps of SAC cannot walk 2.2 m
+    rates = flat.hurdle_rates(agent, "walker2d", 2.2, [0.0, 0.1, 0.3], episodes=2, seed=0, max_steps=200)
+    assert [(r["h"], r["actions"], r["episodes"]) for r in rates] == [
+        (h, kind, 2) for h in (0.0, 0.1, 0.3) for kind in ("deterministic", "sampled")]
+    assert all(r["success_rate"] == 0.0 for r in rates)  # 300 steps of SAC cannot walk 2.2 m, even on flat ground
+    # flat ground's rule on the same policy: a finish line behind the start is reached standing at once
+    (behind,) = flat.hurdle_rates(agent, "walker2d", -1.0, [0.0], episodes=2, seed=0, max_steps=200,
+                                  actions=["sampled"])
+    assert behind["success_rate"] == 1.0
+    with pytest.raises(ValueError, match="actions must be among deterministic, sampled"):
+        flat.hurdle_rates(agent, "walker2d", 2.2, [0.0], episodes=1, seed=0, max_steps=200, actions=["mean"])
+
+
+def test_flat_ground_success_is_reaching_the_line_standing():
+    assert flat.reached([0.5, 1.5, 2.3], fell=False, d=2.2)
+    assert not flat.reached([0.5, 1.5, 2.1], fell=False, d=2.2)
+    assert not flat.reached([0.5, 1.5, 2.3], fell=True, d=2.2)  # it crossed the line falling: the hurdle env's rule
+    assert flat.reached([0.5, 2.25, 2.3], fell=True, d=2.2)  # standing when it crossed, then fell
 
 
 def test_flat_refuses_a_body_that_never_falls(tmp_path):
@@ -67,9 +81,10 @@ def test_the_command_writes_each_seed_and_the_hurdles_and_keeps_a_finished_seed(
     path = tmp_path / "params.yaml"
     path.write_text(yaml.safe_dump(_tiny_params(), sort_keys=False))
     rows = flat.command(path, tmp_path / "flat", [0, 1], 120, 2.2, [0.1, 0.2], 1)
-    assert [(r["seed"], r["h"]) for r in rows] == [(0, 0.1), (0, 0.2), (1, 0.1), (1, 0.2)]
+    assert [(r["seed"], r["h"], r["actions"]) for r in rows] == [
+        (seed, h, kind) for seed in (0, 1) for h in (0.1, 0.2) for kind in ("deterministic", "sampled")]
     with open(tmp_path / "flat" / "hurdles.csv") as f:
-        assert [r["success_rate"] for r in csv.DictReader(f)] == ["0", "0", "0", "0"]
+        assert [r["success_rate"] for r in csv.DictReader(f)] == ["0"] * 8
     summary = json.loads((tmp_path / "flat" / "seed1" / "summary.json").read_text())
     assert summary["body"] == "walker2d" and summary["steps"] == 120 and summary["walking_step"] is None
     before = (tmp_path / "flat" / "seed0" / "policy.pt").read_bytes()

@@ -4,8 +4,9 @@ The sizes of a study on a body that falls (``ist study flat``): its budget in en
 such that a walking gait can pass the obstacle, but not trivially. For each seed, SAC with the ``transfer``
 hyperparameters of a params file (the study's) learns on the body's source env (Walker2d-v5: its own reward,
 its episode ending when it falls), capped at ``transfer.max_steps.sac`` steps an episode, for a number of env
-steps; then its final policy (deterministic, seeing the 17 floats of the skills' terrain view, which on flat
-ground are the source env's) plays the hurdle family at each candidate height.
+steps; then its final policy (seeing the 17 floats of the skills' terrain view, which on flat ground are the
+source env's) plays flat ground and the hurdle family at each candidate height, with its mean action and with
+actions sampled as in training: a hurdle's rate beside flat ground's tells the obstacle from the gait.
 
 Output, below ``out`` (default ``<study root>/flat``)::
 
@@ -13,7 +14,8 @@ Output, below ``out`` (default ``<study root>/flat``)::
     seed<s>/summary.json   body, steps, the step by which it walks (:func:`walking_step`), the transfer params
                            it trained with and the run's record (commit, CPU, ...)
     seed<s>/policy.pt      the final policy (ist.transfer.save_policy)
-    hurdles.csv            seed, d, h, episodes, success_rate: the final policies on each candidate hurdle
+    hurdles.csv            seed, d, h, actions, episodes, success_rate: the final policies on flat ground (h = 0:
+                           reaching d standing) and on each candidate hurdle
 
 A run stopped part way resumes from its checkpoint (data/.checkpoints) in the same work tree.
 """
@@ -22,6 +24,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+from functools import partial
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -30,6 +33,7 @@ import numpy as np
 WALK_STEPS = 250  # an episode "walks" when it lasts this many steps (2 s on Walker2d) ...
 WALK_SPEED = 0.5  # ... at this mean forward velocity (m/s): the DIAYN skills' bar (ist.diayn.WALKING)
 WINDOW = 10  # episodes: SAC walks once half of this many consecutive episodes walk
+ACTIONS = ("deterministic", "sampled")  # how the final policy acts on the hurdles: its mean, or as in training
 
 
 def walks(row: dict[str, Any], min_steps: int = WALK_STEPS, speed: float = WALK_SPEED) -> bool:
@@ -85,21 +89,51 @@ def train_flat(params: dict, seed: int, steps: int, *, progress: str | None = "f
     return agent, episode_rows(result.episodes, body.dt)
 
 
+def reached(xs: Sequence[float], fell: bool, d: float) -> bool:
+    """Flat ground's success: the torso x (one value a step) reaches ``d`` at a step the body still stands; the
+    last step of an episode that ended by a fall (``fell``) does not count, as the hurdle env's rule has it."""
+    standing = list(xs[:-1]) if fell else list(xs)
+    return any(x >= d for x in standing)
+
+
+def _act(agent, terrain_body: str | None, deterministic: bool, obs: np.ndarray) -> np.ndarray:
+    """The flat policy's action: on the source env's observation as it is, on a target's through the skills'
+    terrain view of ``terrain_body``."""
+    from ist import envs
+
+    view = obs if terrain_body is None else envs.skill_observation(obs, "terrain", terrain_body)
+    return agent.act(view, deterministic=deterministic)
+
+
 def hurdle_rates(agent, body: str, d: float, heights: Sequence[float], episodes: int, seed: int,
-                 max_steps: int) -> list[dict[str, Any]]:
-    """The flat policy (deterministic) on the hurdle family at finish line ``d`` and each height: its success rate
+                 max_steps: int, actions: Sequence[str] = ACTIONS) -> list[dict[str, Any]]:
+    """The flat policy on the hurdle family at finish line ``d`` and each height (0: the body's flat ground, where
+    success is reaching ``d`` standing: :func:`reached`), with each kind of ``actions``: ``deterministic`` (the
+    policy's mean) and ``sampled`` (as in training, the agent's generator seeded by the episode). Its success rate
     over ``episodes`` episodes, reset seeds ``seed + i``. It sees the skills' terrain view of the target
-    observation, the 17 floats it learned on."""
+    observation, the 17 floats it learned on (on flat ground: the source env's)."""
     from ist import envs
     from ist.rollout import rollout
 
     out = []
     for h in heights:
-        env = envs.make("hch", body=body, d=d, h=h, max_steps=max_steps)
-        act = lambda obs: agent.act(envs.skill_observation(obs, "terrain", body), deterministic=True)  # noqa: E731
-        wins = [bool(rollout(env, act, seed=seed + i)["success"]) for i in range(episodes)]
+        env = envs.make("hc", body=body, max_steps=max_steps) if h == 0 else \
+            envs.make("hch", body=body, d=d, h=h, max_steps=max_steps)
+        for kind in actions:
+            if kind not in ACTIONS:
+                raise ValueError(f"actions must be among {', '.join(ACTIONS)}, got {kind!r}")
+            wins = []
+            for i in range(episodes):
+                agent.generator.manual_seed(seed + i)
+                act = partial(_act, agent, None if h == 0 else body, kind == "deterministic")
+                if h == 0:
+                    r = rollout(env, act, seed=seed + i, record=lambda e, o, info: float(e.unwrapped.data.qpos[0]))
+                    wins.append(reached(r["records"][1:], r["length"] < max_steps, d))
+                else:
+                    wins.append(bool(rollout(env, act, seed=seed + i)["success"]))
+            out.append({"d": float(d), "h": float(h), "actions": kind, "episodes": episodes,
+                        "success_rate": float(np.mean(wins))})
         env.close()
-        out.append({"d": float(d), "h": float(h), "episodes": episodes, "success_rate": float(np.mean(wins))})
     return out
 
 
