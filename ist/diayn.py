@@ -382,6 +382,12 @@ def train_diayn(pre: dict, *, seed: int, device: str = "auto", compile: bool = T
     return agent, result
 
 
+def resume_key(pre: dict) -> dict:
+    """What a DIAYN checkpoint is keyed by: its params group without how far it trains (``steps``, ``milestones``),
+    since training to more steps from a checkpoint goes on as if unbroken (:func:`train_diayn`)."""
+    return {k: v for k, v in pre.items() if k not in ("steps", "milestones")}
+
+
 def save_skills(path, agent: DIAYNAgent, pre: dict, body: str = DEFAULT_BODY) -> None:
     """data/diayn/: the skill policy's actor and the discriminator, rebuildable without the params.
 

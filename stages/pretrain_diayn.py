@@ -54,8 +54,9 @@ def main(body_name: str = DEFAULT_BODY) -> None:
         return import_authors(pre, seed)
     n, episodes = pre["n_skills"], pre["eval_episodes"]
     out_dir, reports = Path(body.skills_dir), body.diayn_reports
-    # keyed by the cheetah's stage (the same script and modules: its deps give the code digest) and the body
-    ckpt = pipeline.checkpoint_path("pretrain_diayn", pre, seed, *body_record(body.name).values())
+    # keyed by the cheetah's stage (the same script and modules: its deps give the code digest) and the body, not
+    # by how far it trains: more steps (and milestones) resume the same run where it stopped
+    ckpt = pipeline.checkpoint_path("pretrain_diayn", diayn.resume_key(pre), seed, *body_record(body.name).values())
     # Train to each milestone in turn (each resumes the last), measuring the skills there; the rows
     # measured so far outlive an interruption beside the checkpoint.
     measured = ckpt.with_name(ckpt.stem + "-milestones.json")

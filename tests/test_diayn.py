@@ -209,3 +209,12 @@ def test_sampled_skill_evaluation_depends_on_the_skills_and_its_seed_alone():
     assert torch.equal(agent.generator.get_state(), moved) and not torch.equal(state, moved)
     other = evaluate_skills(env, agent, agent.disc, 2, 1, seed=6, deterministic=False)
     assert other["per_skill"] != first["per_skill"]  # the seed does pick the noise
+
+
+def test_a_checkpoint_is_keyed_by_what_trains_not_by_how_far():
+    from ist.diayn import resume_key
+
+    pre = {"steps": 300_000, "milestones": [100_000], "alpha": 0.1, "healthy_reward": 1.0}
+    assert resume_key(pre) == resume_key({**pre, "steps": 600_000, "milestones": [100_000, 400_000]})
+    assert resume_key(pre) != resume_key({**pre, "alpha": 0.2})
+    assert resume_key(pre) != resume_key({**pre, "healthy_reward": 0.0})
