@@ -114,11 +114,8 @@ SOURCES = ("diayn", "authors")  # pretrain.source: train DIAYN, or import the au
 # What the DIAYN discriminator sees (the names of ist.diayn.DISC_FEATURES; kept literal here so that
 # checking params does not import torch: tests/test_params.py checks that the two agree).
 DISC_FEATURES = ("full", "qvel", "x_velocity")
-# Upper bounds that catch typos (1e9) before a run preallocates its buffer. The most transitions a
-# run can store at the paper's scale is 1000 episodes x 1000 steps (PSS) = 1e6; 1e7 is ten times
-# that, already ~2 GB of preallocated float32 per run (obs, next obs, action, reward, done) and
-# 27 of them in a Table 1 population. SAC batches are 256 (the authors) to a few thousand; 65,536
-# is 256 x the authors' and already about a second per update on a 2-core CPU.
+# Bounds that catch typos (1e9) before a run preallocates: 1e7 transitions is 10x the most a paper-scale run
+# stores (1000 episodes x 1000 steps), ~2 GB a run; a batch of 65,536 is 256x the authors', ~1 s an update.
 MAX_BUFFER_SIZE = 10_000_000
 MAX_BATCH_SIZE = 65_536
 
@@ -135,11 +132,8 @@ def _methods(key: str, v: Any) -> list[str]:
 
 
 def _max_steps(key: str, v: Any) -> dict[str, int]:
-    """One episode cap for every method, or one per method; always returned as method -> int (all methods).
-
-    A mapping names the paper's four methods and may name the others, which default to ist's cap
-    (they are IST with other skills).
-    """
+    """One episode cap for every method, or one per method (the paper's four; the others, IST with other skills,
+    default to ist's); always returned as method -> int (all methods)."""
     allowed = (f"an integer >= 1 (every method) or a mapping of {', '.join(METHODS)} (and optionally "
                f"{', '.join(EXTRA_METHODS)}) to integers >= 1")
     if isinstance(v, dict):
@@ -405,7 +399,7 @@ def _check_section(prefix: str, schema: dict, values: Any) -> dict:
 FAMILY_KEYS = {"hca": ("layout",)}  # keys of envs.<family> besides levels
 
 
-def _check_envs(values: Any, body: str = DEFAULT_BODY, prefix: str | None = None) -> dict:
+def _check_envs(values: Any, body: str = DEFAULT_BODY, prefix: str | None = None, some: bool = False) -> dict:
     """``envs``: each family's levels on ``body``, checked by :func:`ist.geometry.validate_geometry`.
 
     ``envs.<family>`` gives the levels; ``envs.<body>.<family>`` (``envs.walker2d.hch``), where present, gives
@@ -425,7 +419,7 @@ def _check_envs(values: Any, body: str = DEFAULT_BODY, prefix: str | None = None
         if b == DEFAULT_BODY or not isinstance(block, dict):
             raise ParamError(f"envs.{b} must map each of {', '.join(FAMILIES)} to {{levels: [...]}} (the levels of body "
                              f"{b}; the cheetah's are envs.<family>), got {block!r}")
-        _check_envs(block, b, f"envs.{b}")
+        _check_envs(block, b, f"envs.{b}", some)
     prefix = prefix or (f"envs.{body}" if body in blocks else "envs")
     values = blocks[body] if body in blocks else {f: v for f, v in values.items() if f not in BODY_NAMES}
     out = {}
@@ -453,7 +447,7 @@ def _check_envs(values: Any, body: str = DEFAULT_BODY, prefix: str | None = None
             except (TypeError, ValueError) as e:
                 raise ParamError(f"{prefix}.{fam}.levels[{i}]: {e}") from None
         out[fam] = {"levels": checked}
-    for fam in FAMILIES:
+    for fam in FAMILIES if not some else ():
         if fam not in out:
             raise ParamError(f"{prefix} is missing {prefix}.{fam}")
     return out
@@ -475,8 +469,8 @@ def validate(params: dict, schema: dict[str, Any] | None = None, what: str = "pa
         if key not in schema:
             raise ParamError(f"{key} is not a known top-level key of {what}; allowed: {', '.join(schema)}")
         rule = schema[key]
-        if key == "envs":
-            out[key] = _check_envs(v, body)
+        if key == "envs":  # a study's file may hold some families only (its levels); params.yaml all three
+            out[key] = _check_envs(v, body, some=schema is STUDY_SCHEMA)
         elif isinstance(rule, dict):
             out[key] = _check_section(key, rule, v)
         else:
@@ -536,6 +530,8 @@ def _check_across(out: dict) -> None:
         raise ParamError(
             f"transfer.learning_starts must be < {what} = {budget}, the most env steps a {method} run takes "
             f"(SAC makes no update before learning_starts), got {tp['learning_starts']}")
+    if any(fam not in out["envs"] for fam in families(out)):
+        raise ParamError(f"transfer.env: {tp['env']} trains families the envs lack; allowed: {', '.join(out['envs'])}")
     n_levels = sum(len(out["envs"][fam]["levels"]) for fam in families(out))
     runs = n_levels * len(tp["seeds"])
     if tp["shards"] > runs:  # an error, not a clamp: shards is tracked, so a silent clamp would hide a typo

@@ -26,8 +26,19 @@ from pathlib import Path
 
 from ist import pipeline, study
 from ist.io import write_json, write_text
-from ist.params import FAMILIES, METHODS
+from ist.bodies import get_body
+from ist.params import ALL_METHODS, FAMILIES
 from ist.study.studies import FIRST, Study, get
+
+
+def _layout(st: Study, params: dict) -> dict:
+    """table.md's title and rows: the first study's Table 1 (the paper's four), or a study on another body (its
+    methods, bias among them)."""
+    if params["body"] == "halfcheetah":
+        return {}
+    body = get_body(params["body"])
+    return {"title": f"The {body.label} study: {', '.join(params['study']['methods'])} on its levels",
+            "methods": [m for m in ALL_METHODS if m in params["study"]["methods"]]}
 
 
 def main(st: Study = FIRST, frames: bool = True, n_boot: int = study.N_BOOT) -> None:
@@ -38,7 +49,7 @@ def main(st: Study = FIRST, frames: bool = True, n_boot: int = study.N_BOOT) -> 
     expected = study.units(params)
     runs = study.load_runs(root)
     table = study.study_table(runs, n_boot=n_boot)
-    caps = {m: study.episode_cap(params["transfer"], m) for m in METHODS}
+    caps = {m: study.episode_cap(params["transfer"], m) for m in ALL_METHODS}
 
     diffs = study.differences(runs, n_boot=n_boot)
     write_text(out / "table.csv", table.to_csv(index=False, float_format="%.6g"))
@@ -50,12 +61,12 @@ def main(st: Study = FIRST, frames: bool = True, n_boot: int = study.N_BOOT) -> 
                study.success_within(runs, window).to_csv(index=False, float_format="%.6g"))
     write_text(out / "table.md", study.study_markdown(table, levels, expected, runs, caps=caps, diffs=diffs, temps=temps,
                                                       arm_alpha=params["study"]["arm_alpha"],
-                                                      arm_levels=params["study"]["arm_levels"]))
+                                                      arm_levels=params["study"]["arm_levels"], **_layout(st, params)))
     write_json(out / "metrics.json", study.flat_metrics(table))
 
-    arm = study.format_alpha(params["study"]["arm_alpha"])
+    arm_alpha = params["study"]["arm_alpha"]  # None: a study with no temperature arm
     with pipeline.output_dir(out / "figures") as fig:
-        for alpha in ("auto", arm):
+        for alpha in ["auto"] + ([study.format_alpha(arm_alpha)] if arm_alpha is not None else []):
             shown = levels if alpha == "auto" else study.arm_only(levels, params["study"]["arm_levels"])
             for fam in FAMILIES:
                 fam_levels = [lv for lv in shown if lv.family == fam]

@@ -136,6 +136,25 @@ def test_the_study_has_its_own_params_file_and_params_yaml_none_of_it():
         load_study(ROOT / "no_such.yaml")
 
 
+def test_a_study_may_hold_one_family_and_params_yaml_holds_all_three():
+    """The Walker2d study's file holds its hurdle levels only; params.yaml missing a family fails naming it, and a
+    study whose transfer.env trains a family its envs lack fails naming transfer.env."""
+    walker = load_study(ROOT / "study" / "walker2d" / "params.yaml")
+    assert walker["body"] == "walker2d" and list(walker["envs"]) == ["hch"]
+    assert walker["study"]["steps"] == 120_000 and walker["transfer"]["steps"] is None  # each unit sets its own
+    from ist.study import plan
+
+    assert [lv.name for lv in plan.study_levels(walker)] == ["hch_d2.2_h0.1", "hch_d2.2_h0.2"]
+    p = copy.deepcopy(PARAMS)
+    del p["envs"]["hca"]
+    with pytest.raises(ParamError, match=r"^envs is missing envs\.hca$"):
+        validate(p)
+    raw = yaml.safe_load((ROOT / "study" / "walker2d" / "params.yaml").read_text())
+    raw["transfer"]["env"] = "all"
+    with pytest.raises(ParamError, match=r"^transfer\.env: all trains families the envs lack; allowed: hch$"):
+        validate(raw, STUDY_SCHEMA)
+
+
 def test_missing_group_is_named():
     p = copy.deepcopy(PARAMS)
     del p["distill"]

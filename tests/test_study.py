@@ -478,6 +478,39 @@ def test_stage_end_to_end(tmp_path):
     assert not list((out).glob(".*"))  # no temporary files left
 
 
+def test_the_walker_study_tables_its_one_family_at_a_step_budget(tmp_path, capsys):
+    """The Walker2d study's tables: one family, no temperature arm, bias beside the paper's methods, and runs whose
+    episode counts differ (a step budget ends each): every cell's rate is its runs' successes over their episodes."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("_study_tables", ROOT / "stages" / "study_tables.py")
+    stage = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(stage)
+    levels = [{"d": 2.2, "h": 0.1}, {"d": 2.2, "h": 0.2}]
+    flags = {0: [0, 0, 0, 0, 0, 1], 1: [0, 1, 1], 2: [0, 0, 0, 0, 0, 0, 0, 0, 1, 1]}  # 6, 3 and 10 episodes
+    for method in ("ist", "bias", "sac"):
+        for geom in levels:
+            for seed, f in flags.items():
+                write_run(tmp_path / "runs", "auto", method, "hch", geom, seed, f if method != "sac" else [0] * len(f),
+                          max_steps=1000)
+    st = Study("walker", tmp_path, ROOT / "study" / "walker2d" / "params.yaml", tmp_path / "runs",
+               tmp_path / "inputs", tmp_path / "out")
+    stage.main(st, frames=False, n_boot=200)
+    table = pd.read_csv(tmp_path / "out" / "table.csv", dtype={"alpha": str})
+    assert set(table["method"]) == {"ist", "bias", "sac"} and set(table["level"]) == {"hch_d2.2_h0.1", "hch_d2.2_h0.2"}
+    ist = table[(table["method"] == "ist") & (table["level"] == "hch_d2.2_h0.1")].iloc[0]
+    assert ist["episodes"] == 3 and ist["success_rate"] == pytest.approx((1 / 6 + 2 / 3 + 2 / 10) / 3, abs=1e-6)  # %.6g
+    diffs = pd.read_csv(tmp_path / "out" / "differences.csv", dtype={"alpha": str})
+    assert {"bias", "sac"} <= set(diffs["versus"])
+    figs = sorted(f.name for f in (tmp_path / "out" / "figures").iterdir())
+    assert figs == ["return_auto_hch.png", "success_auto_hch.png"]
+    md = (tmp_path / "out" / "table.md").read_text()
+    assert md.startswith("# The Walker2d study: sac, bias, ist, pst, pss on its levels")
+    assert "120,000 env steps a run" in md and "paper" not in md and "Temperature fixed" not in md
+    assert "| IST − bias alone |" in md and "| bias alone | 34.4 [" in md  # bias is a row of its own
+    assert "fewer training episodes than planned" not in md  # under a step budget each run has its own count
+
+
 def test_the_stage_keeps_fig8_with_no_frames(tmp_path, capsys):
     """--no-frames: the frames drawn before stay (the figures directory is swapped in whole); the curves are redrawn."""
     import importlib.util

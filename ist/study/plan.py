@@ -58,8 +58,10 @@ class Level:
 
 
 def study_levels(params: Mapping[str, Any], families: Sequence[str] = FAMILIES) -> list[Level]:
-    """The Table 1 levels of ``families`` from the params' ``envs``, in the table's order."""
-    return [Level(fam, level_name(fam, geom), dict(geom)) for fam in families for geom in params["envs"][fam]["levels"]]
+    """The Table 1 levels of ``families`` from the params' ``envs``, in the table's order (a family the envs lack
+    has none: a study may hold one family only)."""
+    return [Level(fam, level_name(fam, geom), dict(geom)) for fam in families if fam in params["envs"]
+            for geom in params["envs"][fam]["levels"]]
 
 
 @dataclass(frozen=True)

@@ -60,6 +60,8 @@ STUDIES: dict[str, Study] = {s.name: s for s in (
     Study.at("first", "study", "reports/study"),
     # Table 1 on the authors' published skills (pretrain.source: authors), beside the first (docs/results.md)
     Study.at("authors", "study/authors", "reports/study/authors"),
+    # IST and its baselines on Walker2d's hurdles: the method apart from the cheetah (docs/results.md, "A second body")
+    Study.at("walker2d", "study/walker2d", "reports/study/walker2d"),
 )}
 FIRST = STUDIES["first"]
 

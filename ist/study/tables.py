@@ -126,8 +126,9 @@ def temperature_differences(runs: Iterable[Run], arm_alpha: Any, *, n_boot: int 
     One row a method and level that has runs at both temperatures (the arm's levels), with the 95 %
     interval of the difference from the same two-level bootstrap as :func:`differences` (each
     temperature's seeds and episodes resampled on their own). Ordered as the table: level, then method.
+    With no arm (``arm_alpha`` None) it has no rows.
     """
-    arm = format_alpha(arm_alpha)
+    arm = "auto" if arm_alpha is None else format_alpha(arm_alpha)
     cells = by_cell(runs)
     rows = []
     for (alpha, method, lvl), rs in cells.items():
@@ -197,14 +198,16 @@ def arm_only(levels: Sequence[Level], arm_levels: Sequence[str]) -> list[Level]:
     return [lv for lv in levels if lv.name in arm_levels]
 
 
-def differences_markdown(diffs: pd.DataFrame, levels: Sequence[Level], *, alpha: str = "auto") -> str:
-    """IST minus each other method in percentage points, ``+12.3 [4.0, 20.1]`` and the verdict, one row a method."""
+def differences_markdown(diffs: pd.DataFrame, levels: Sequence[Level], *, alpha: str = "auto",
+                         methods: Sequence[str] = METHODS) -> str:
+    """IST minus each other method of ``methods`` in percentage points, ``+12.3 [4.0, 20.1]`` and the verdict, one
+    row a method."""
     alpha = format_alpha(alpha)
     sub = diffs[diffs["alpha"] == alpha] if len(diffs) else diffs
     cells = {(r.versus, r.level): f"{difference_text(r.difference, r.ci_low, r.ci_high)} {verdict(r.ci_low, r.ci_high)}"
              for r in sub.itertuples(index=False)}
     return _table1(levels, [[f"IST − {METHOD_LABELS.get(m, m)}", *(cells.get((m, lv.name), MISSING_CELL)
-                                                                  for lv in levels)] for m in METHODS if m != "ist"])
+                                                                  for lv in levels)] for m in methods if m != "ist"])
 
 
 def flat_metrics(table: pd.DataFrame, by: str = "alpha") -> dict[str, float]:
@@ -309,30 +312,36 @@ BOOTSTRAP_SENTENCE = (
 
 def study_markdown(table: pd.DataFrame, levels: Sequence[Level], expected: Sequence[Unit], runs: Sequence[Run],
                    *, caps: Mapping[str, int], arm_alpha: Any,
-                   arm_levels: Sequence[str], diffs: pd.DataFrame | None = None,
-                   temps: pd.DataFrame | None = None) -> str:
-    """``reports/study/table.md``: the main block (``alpha: auto``), the arm's block (and, given ``temps``, each
-    method's rate at the fixed alpha minus its rate at auto), IST's differences, and what is missing."""
+                   arm_levels: Sequence[str] | None, diffs: pd.DataFrame | None = None,
+                   temps: pd.DataFrame | None = None, title: str = "The study: Table 1 on all nine levels",
+                   methods: Sequence[str] = METHODS) -> str:
+    """``reports/study/table.md``: the main block (``alpha: auto``; beside the paper where its levels are the
+    paper's), the arm's block (and, given ``temps``, each method's rate at the fixed alpha minus its rate at auto;
+    none with ``arm_alpha`` None), IST's differences, and what is missing. A study whose units train to a step
+    budget (``Unit.steps``) says so, and counts no run short of episodes."""
     seeds = sorted({s for u in expected for s in u.seeds})
     episodes = sorted({u.episodes for u in expected})
-    cap_text = ", ".join(f"{METHOD_LABELS.get(m, m)} {caps[m]}" for m in METHODS if m in caps)
-    arm = format_alpha(arm_alpha)
+    steps = sorted({u.steps for u in expected if u.steps is not None})
+    cap_text = ", ".join(f"{METHOD_LABELS.get(m, m)} {caps[m]}" for m in methods if m in caps)
+    on_paper = any(lv.name in PAPER_TABLE1["ist"] for lv in levels)
+    budget = (f"{'/'.join(f'{n:,}' for n in steps)} env steps a run (each run's rate counts the episodes it finished)"
+              if steps else f"{'/'.join(map(str, episodes))} training episodes a run (the paper: {PAPER_EPISODES})")
     parts = [
-        "# The study: Table 1 on all nine levels",
+        f"# {title}",
         "",
         f"Success rate (%) within the training episodes: successful training episodes over all of them, per run, then "
-        f"the mean over seeds; in brackets its 95 % interval. Planned: seeds {seeds}, "
-        f"{'/'.join(map(str, episodes))} training episodes a run (the paper: {PAPER_EPISODES}), episode caps in steps "
+        f"the mean over seeds; in brackets its 95 % interval. Planned: seeds {seeds}, {budget}, episode caps in steps "
         f"{cap_text}. {BOOTSTRAP_SENTENCE} `{MISSING_CELL}`: no run of that cell in the study yet.",
         "",
         "## Temperature auto (transfer.alpha: auto, target entropy −|A|)",
         "",
-        beside_paper_markdown(table, levels, alpha="auto"),
-        f"## Temperature fixed at {arm} (transfer.alpha: {arm}, the authors' value)",
-        "",
-        table_markdown(table, arm_only(levels, arm_levels), alpha=arm),
+        (beside_paper_markdown if on_paper else table_markdown)(table, levels, alpha="auto", methods=methods),
     ]
-    if temps is not None:
+    if arm_alpha is not None:
+        arm = format_alpha(arm_alpha)
+        parts += [f"## Temperature fixed at {arm} (transfer.alpha: {arm}, the authors' value)", "",
+                  table_markdown(table, arm_only(levels, arm_levels), alpha=arm)]
+    if temps is not None and arm_alpha is not None:
         parts += [
             f"Each method at {arm} minus itself at auto (temperature.csv), in percentage points, with its 95 % interval "
             f"from the same bootstrap: `{arm} higher` where the interval lies above 0, `{arm} lower` where it lies "
@@ -348,13 +357,13 @@ def study_markdown(table: pd.DataFrame, levels: Sequence[Level], expected: Seque
             "bootstrap (each method's seeds and episodes resampled on their own): `IST leads` where the interval lies "
             "above 0, `IST trails` where it lies below, `cannot tell` where it holds 0.",
             "",
-            differences_markdown(diffs, levels, alpha="auto"),
+            differences_markdown(diffs, levels, alpha="auto", methods=methods),
         ]
     cov = coverage(expected, runs)
     missing = [u.name for u, n in cov if n == 0]
     partial = [f"{u.name} ({n} of {u.members} runs)" for u, n in cov if 0 < n < u.members]
     few: dict[str, set[int]] = {}
-    for r in runs:
+    for r in runs if not steps else ():  # under a step budget every run has its own count
         if r.episodes < min(episodes):
             few.setdefault(f"{r.alpha}-{r.method}-{r.level}", set()).add(r.episodes)
     short = [f"{cell} ({'/'.join(map(str, sorted(n)))} episodes)" for cell, n in sorted(few.items())]
