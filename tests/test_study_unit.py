@@ -449,3 +449,28 @@ def test_ist_study_inputs_of_a_walker2d_study_reads_its_skills_and_refuses_the_c
     rec = json.loads((tmp / walker.inputs / "inputs.json").read_text())
     assert rec["body"] == "walker2d" and "data/diayn_walker2d" in rec["source"]
     assert rec["md5"]["diayn/policy.pt"] == md5(tmp / "data" / "diayn_walker2d" / "policy.pt")
+
+
+def test_a_walker2d_unit_trains_to_its_step_budget_and_records_the_body(tmp_path, monkeypatch):
+    """The Walker2d study's layout at tiny size: one family, a step budget (study.steps) that ends every run before
+    its episodes do; each run records body walker2d, took exactly the budget's steps and counts the episodes it
+    finished (the walker falls within a few dozen steps at first)."""
+    from ist.study.studies import Study
+
+    tmp = _project(tmp_path / "proj", monkeypatch)
+    walker = Study.at("walker", "study/walker", "reports/study/walker")
+    (tmp / "study" / "walker").mkdir(parents=True)
+    params = yaml.safe_load((ROOT / "study" / "walker2d" / "params.yaml").read_text())
+    params.update(compile=False, device="cpu")
+    params["transfer"].update(TINY, max_steps=200)
+    params["study"].update(seeds=[0, 1], episodes=1000, steps=150, by_level=[])
+    (tmp / walker.params).write_text(yaml.safe_dump(params, sort_keys=False))
+    training.train(walker, ["auto-sac-hch"], allow_uncommitted=True)
+    unit = tmp / walker.runs / "alpha-auto" / "sac" / "hch"
+    summary = json.loads((unit / "summary.json").read_text())
+    assert summary["transfer_params"]["steps"] == 150 and len(summary["runs"]) == 4  # 2 levels x 2 seeds
+    for run in summary["runs"]:
+        assert run["body"] == "walker2d" and run["steps"] == 150
+        lines = (unit / run["level"] / f"seed{run['seed']}" / "episodes.tsv").read_text().splitlines()[1:]
+        lengths = [int(line.split("\t")[3]) for line in lines]
+        assert 3 <= len(lengths) < 1000 and sum(lengths) <= 150  # finished episodes only, none past the budget
