@@ -7,6 +7,8 @@ runs below episodes-<n>/) at its params file and writes into its reports (report
   table.md         per family: their skills' rows beside the first study's and the paper's
   metrics.json     flat: <episodes>.<method>.<level>.{success_rate,ci_low,ci_high,mean_return,seeds,episodes}
   figures/         success_auto_<family>.png: the success rate over training, every method, mean over seeds;
+                   return_<n>ep_<family>.png, success_<n>ep_<family>.png: Fig. 7 and the success rate over the
+                   budget's n episodes, on the levels it ran (seed bands);
                    table1.png: the README's figure, every cell of the paper's Table 1, theirs and ours
 
     python stages/study_beside.py [--study authors] [--n-boot 10000]
@@ -41,6 +43,13 @@ def main(st: Study, n_boot: int = study.N_BOOT) -> None:
         for fam in FAMILIES:
             fam_levels = [lv for lv in levels if lv.family == fam]
             study.plot_curves(runs, fam_levels, fig / study.figure_files("auto", fam)[1], kind="success")
+            # Fig. 7 at the budget's episodes: the levels it ran, return and success over all of its episodes
+            at_budget = [lv for lv in fam_levels if any(r.level == lv.name for r in budget_runs)]
+            if at_budget:
+                episodes = params["study"]["budget"][0]["episodes"]
+                for kind, name in zip(("return", "success"), study.budget_figure_files(episodes, fam), strict=True):
+                    study.plot_curves(budget_runs, at_budget, fig / name, kind=kind,
+                                      note=f"{episodes:,} training episodes a run")
         beside.front_figure(grid, budget, first, levels, params, fig / beside.FRONT_FIGURE)
     print(f"{st.name}: {len(runs)} runs ({len(budget_runs)} at the budget's episodes), {len(table)} table rows")
     print(md)

@@ -87,3 +87,23 @@ def test_the_readme_quotes_the_side_by_side_block_of_the_committed_tables():
     assert block == beside.front_from_reports(STUDIES["authors"], STUDIES["first"])
     assert block.count("\n") >= 2 + len(beside.FRONT_ROWS)  # the header and every row
     assert "| IST, our skills | 46.4 |" in block  # the first study's committed IST cell on HCH d=2.2 h=0.3
+
+
+def test_the_stage_draws_fig7_over_the_budgets_episodes_on_the_levels_it_ran(two_studies, tmp_path, monkeypatch):
+    """return_1000ep_<family>.png and success_1000ep_<family>.png: the budget's runs over all their episodes, only
+    for a family with a level at the budget (HCU here), beside the grid's success curves."""
+    import importlib.util
+    import shutil
+    from pathlib import Path
+
+    first, authors = two_studies
+    shutil.copy(Path(__file__).resolve().parents[1] / "study" / "authors" / "params.yaml", authors.params)
+    spec = importlib.util.spec_from_file_location("_study_beside", Path(__file__).resolve().parents[1] / "stages" /
+                                                  "study_beside.py")
+    stage = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(stage)
+    monkeypatch.setattr(stage, "FIRST", first)
+    stage.main(authors, n_boot=100)
+    figs = sorted(p.name for p in (authors.reports / "figures").iterdir())
+    assert "return_1000ep_hcu.png" in figs and "success_1000ep_hcu.png" in figs
+    assert not any("1000ep_hch" in f or "1000ep_hca" in f for f in figs)  # no run of those at the budget

@@ -82,11 +82,12 @@ CURVES: dict[str, tuple[str, str, int, tuple[float, float] | None, str]] = {
 
 
 def plot_curves(runs: Iterable[Run], levels: Sequence[Level], path: str | Path, *, kind: str = "return",
-                alpha: str = "auto", window: int | None = None) -> Path:
+                alpha: str = "auto", window: int | None = None, note: str = "") -> Path:
     """One family's panels (one a level) of ``kind`` per training episode, each method's mean over seeds ± s.e.
 
     ``kind="return"``: Fig. 7, the return (trailing mean over ``window``, default 10);
     ``kind="success"``: the success rate over training (trailing ``window`` episodes, default 20).
+    ``note`` leads the title's words (``1,000 training episodes a run``).
     """
     if kind not in CURVES:
         raise ValueError(f"kind must be one of {', '.join(CURVES)}, got {kind!r}")
@@ -94,7 +95,7 @@ def plot_curves(runs: Iterable[Run], levels: Sequence[Level], path: str | Path, 
     window = default_window if window is None else window
     fam = FAMILY_LABELS.get(levels[0].family, levels[0].family) if levels else ""
     return _band_panels(_by_method_level(runs, format_alpha(alpha), attr), levels, path,
-                        f"{fam}, alpha {format_alpha(alpha)}: {words.format(w=window)}; "
+                        f"{fam}, alpha {format_alpha(alpha)}: {note + '; ' if note else ''}{words.format(w=window)}; "
                         "line = mean over seeds, band = ± standard error)", ylabel, window, ylim=ylim)
 
 
@@ -102,6 +103,11 @@ def figure_files(alpha: str, family: str) -> tuple[str, str]:
     """The names of one temperature's and family's figures: ``return_<alpha>_<family>.png``, ``success_...``."""
     a = format_alpha(alpha)
     return f"return_{a}_{family}.png", f"success_{a}_{family}.png"
+
+
+def budget_figure_files(episodes: int, family: str) -> tuple[str, str]:
+    """The names of the budget's figures of one family: ``return_<n>ep_<family>.png``, ``success_<n>ep_...``."""
+    return f"return_{int(episodes)}ep_{family}.png", f"success_{int(episodes)}ep_{family}.png"
 
 
 #: The families' obstacles, under their labels in :func:`plot_rate_grid`.
