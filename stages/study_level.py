@@ -5,6 +5,8 @@ at alpha auto and with the reused methods' (``study.reuse``), at its params file
 reports (reports/study/ for the first study, reports/study/authors/ for the authors')
   budget.csv, budget.md        per method x level, the lowest and highest success rate over 1,000 episodes its
                                runs allow, and the verdict against the paper's cell (ist/study/budget.py)
+  budget_differences.csv       at 1,000 episodes, each method minus the paper's cell and minus each other method,
+                               with 95 % intervals (budget.md shows them too)
   aggregate.csv, aggregate.md  per method the IQM of its 27 runs' scores, and P(X > Y) of ist_published and ist
                                over every other method, with stratified-bootstrap intervals (ist/study/aggregate.py)
 
@@ -32,7 +34,15 @@ def main(st: Study, n_boot: int = aggregate.N_BOOT) -> None:
 
     bounds = budget.budget_table(runs, budget_runs, levels)
     write_text(st.reports / "budget.csv", bounds[list(budget.BUDGET_COLUMNS)].to_csv(index=False, float_format="%.6g"))
-    write_text(st.reports / "budget.md", budget.budget_markdown(bounds, study_name=st.name, episodes=episodes))
+    diffs = budget.budget_differences(budget_runs, n_boot=min(n_boot, 10_000))
+    write_text(st.reports / "budget_differences.csv", diffs.to_csv(index=False, float_format="%.6g"))
+    md_budget = budget.budget_markdown(bounds, study_name=st.name, episodes=episodes) + "\n\n" + "\n".join([
+        "## At the paper's budget: each method against the paper's cell and the others", "",
+        "The runs of 1,000 training episodes (`episodes-1000/` below the runs), each method's rate minus the paper's "
+        "cell (its interval is the method's own, shifted: the paper gives none) and minus each other method's, with "
+        "the 95 % interval of the same two-level bootstrap (each method's seeds and episodes resampled on their own; "
+        "10,000 draws).", "", budget.budget_differences_markdown(diffs), ""])
+    write_text(st.reports / "budget.md", md_budget)
 
     methods = [*params["study"]["methods"], *params["study"].get("reuse", {})]
     matrices, skipped = aggregate.score_matrices(runs, methods, levels, seeds)
@@ -41,7 +51,7 @@ def main(st: Study, n_boot: int = aggregate.N_BOOT) -> None:
     md = aggregate.aggregate_markdown(agg, skipped, study_name=st.name, seeds=seeds, levels=levels,
                                       episodes=episodes, n_boot=n_boot)
     write_text(st.reports / "aggregate.md", md)
-    print(budget.budget_markdown(bounds, study_name=st.name, episodes=episodes))
+    print(md_budget)
     print(md)
 
 

@@ -89,6 +89,8 @@ stages:
         cache: false
     - reports/study/budget.md:
         cache: false
+    - reports/study/budget_differences.csv:
+        cache: false
     - reports/study/aggregate.csv:
         cache: false
     - reports/study/aggregate.md:

@@ -100,6 +100,36 @@ def test_level_runs_hold_the_grid_the_budget_and_the_reused_method_at_alpha_auto
     assert {(r.method, r.level) for r in full} == {("sac", "hch_d2.2_h0.3")}
 
 
+def test_budget_differences_against_the_paper_and_between_methods_on_known_runs(tmp_path):
+    """At the budget: each method minus the paper's cell (its interval shifted by the paper's rate) and each pair,
+    the earlier in METHOD_ORDER minus the later; identical flags on every seed give a zero-width pair interval."""
+    for s in range(3):
+        write_run(tmp_path, "auto", "bias", "hch", HCH, s, [1] * 9 + [0])  # 0.9 each seed
+        write_run(tmp_path, "auto", "ist_published", "hch", HCH, s, [1] * 9 + [0])  # 0.9
+        write_run(tmp_path, "auto", "pss", "hch", HCH, s, [1] * 5 + [0] * 5)  # 0.5
+    diffs = budget.budget_differences(load_runs(tmp_path), n_boot=400)
+    assert tuple(diffs.columns) == budget.BUDGET_DIFFERENCE_COLUMNS
+    got = {(r.method, r.versus): round(r.difference, 6) for r in diffs.itertuples(index=False)}
+    assert got == {("ist_published", "paper"): round(0.9 - 0.932, 6), ("ist_published", "bias"): 0.0,
+                   ("ist_published", "pss"): 0.4, ("bias", "paper"): round(0.9 - 0.932, 6), ("bias", "pss"): 0.4,
+                   ("pss", "paper"): round(0.5 - 0.501, 6)}
+    paper = diffs[(diffs.method == "bias") & (diffs.versus == "paper")].iloc[0]
+    lo, hi = study_bootstrap_ci([r.success for r in load_runs(tmp_path) if r.method == "bias"])
+    assert (paper.ci_low, paper.ci_high) == pytest.approx((lo - 0.932, hi - 0.932))
+    pss = diffs[(diffs.method == "bias") & (diffs.versus == "pss")].iloc[0]
+    assert 0.0 < pss.ci_low <= 0.4 <= pss.ci_high  # 0.9 against 0.5 on every seed: bias higher
+    md = budget.budget_differences_markdown(diffs)
+    assert "| bias | pss | hch_d2.2_h0.3 | 10 | +40.0 [" in md and md.count("higher") >= 2
+    assert "| pss | the paper's cell |" in md and "cannot tell" in md
+    assert budget.budget_differences_markdown(diffs.iloc[:0]).startswith("No run at the paper's budget")
+
+
+def study_bootstrap_ci(runs):
+    from ist.study.bootstrap import bootstrap_ci
+
+    return bootstrap_ci(runs, n_boot=400, seed=0)
+
+
 def test_budget_table_bounds_and_verdicts_on_known_runs(two_studies):
     _, authors = two_studies
     runs, full = budget.level_runs(authors, load_study("study/authors/params.yaml"))

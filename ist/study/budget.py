@@ -217,3 +217,57 @@ def budget_markdown(table: pd.DataFrame, *, study_name: str, episodes: int, budg
         markdown_table(list(per_cell.columns), per_cell.values.tolist()),
     ]
     return "\n".join(parts)
+
+
+#: ``budget_differences.csv``'s columns: at the paper's budget, ``method`` minus ``versus`` (another method, or
+#: ``paper``: the paper's cell, a number without an interval), in fractions, with the 95 % interval.
+BUDGET_DIFFERENCE_COLUMNS = ("method", "versus", "family", "level", "episodes", "difference", "ci_low", "ci_high")
+PAPER = "paper"
+
+
+def budget_differences(budget_runs: Sequence[Run], *, n_boot: int = 10_000, seed: int = 0) -> pd.DataFrame:
+    """At the paper's budget (the runs of 1,000 episodes), per level: each method minus the paper's cell it is
+    compared with (:data:`PAPER_ROW`; '—' is 0 %; the interval is the method's own, shifted), then each pair of
+    methods, the first in :data:`METHOD_ORDER` minus the later, with the two-level bootstrap of
+    :func:`ist.study.bootstrap.bootstrap_difference_ci` (each method's seeds and episodes resampled on their own)."""
+    from ist.study.bootstrap import bootstrap_ci, bootstrap_difference_ci
+
+    cells: dict[tuple[str, str], list[Run]] = {}
+    for r in sorted(budget_runs, key=lambda r: r.seed):
+        cells.setdefault((r.level, r.method), []).append(r)
+    order = {m: i for i, m in enumerate(METHOD_ORDER)}
+    rows = []
+    for level in sorted({lv for lv, _ in cells}):
+        methods = sorted((m for lv, m in cells if lv == level), key=lambda m: (order.get(m, len(order)), m))
+        for i, m in enumerate(methods):
+            rs = cells[level, m]
+            rate = float(np.mean([r.success_rate for r in rs]))
+            base = {"family": rs[0].family, "level": level, "episodes": min(r.episodes for r in rs)}
+            paper = paper_rate(m, level)
+            if paper is not None:
+                lo, hi = bootstrap_ci([r.success for r in rs], n_boot=n_boot, seed=seed)
+                rows.append({"method": m, "versus": PAPER, **base, "difference": rate - paper,
+                             "ci_low": lo - paper, "ci_high": hi - paper})
+            for other in methods[i + 1:]:
+                os_ = cells[level, other]
+                lo, hi = bootstrap_difference_ci([r.success for r in rs], [r.success for r in os_], n_boot=n_boot,
+                                                 seed=seed)
+                rows.append({"method": m, "versus": other, **base,
+                             "episodes": min(base["episodes"], *(r.episodes for r in os_)),
+                             "difference": rate - float(np.mean([r.success_rate for r in os_])),
+                             "ci_low": lo, "ci_high": hi})
+    return pd.DataFrame(rows, columns=list(BUDGET_DIFFERENCE_COLUMNS))
+
+
+def budget_differences_markdown(diffs: pd.DataFrame) -> str:
+    """budget.md's block of :func:`budget_differences`: one row a difference, in percentage points, with a verdict
+    (``higher`` where its interval lies above 0, ``lower`` below it, ``cannot tell`` where it holds 0)."""
+    from ist.study.tables import difference_text, verdict
+
+    if not len(diffs):
+        return f"No run at the paper's budget ({PAPER_EPISODES:,} episodes) is committed yet."
+    rows = [[r.method, r.versus if r.versus != PAPER else "the paper's cell", r.level, r.episodes,
+             difference_text(r.difference, r.ci_low, r.ci_high), verdict(r.ci_low, r.ci_high, above="higher",
+                                                                         below="lower")]
+            for r in diffs.itertuples(index=False)]
+    return markdown_table(["method", "minus", "level", "episodes", "difference (points) [95 %]", "verdict"], rows)

@@ -82,6 +82,8 @@ stages:
         cache: false
     - reports/study/authors/budget.md:
         cache: false
+    - reports/study/authors/budget_differences.csv:
+        cache: false
     - reports/study/authors/aggregate.csv:
         cache: false
     - reports/study/authors/aggregate.md:
