@@ -465,7 +465,11 @@ def test_a_walker2d_unit_trains_to_its_step_budget_and_records_the_body(tmp_path
     params["transfer"].update(TINY, max_steps=200)
     params["study"].update(seeds=[0, 1], episodes=1000, steps=150, by_level=[])
     (tmp / walker.params).write_text(yaml.safe_dump(params, sort_keys=False))
-    training.train(walker, ["auto-sac-hch"], allow_uncommitted=True)
+    assert not (tmp / walker.inputs).exists()  # sac and bias read no skills: they train before the inputs exist
+    training.train(walker, ["auto-sac-hch", "auto-bias-hch"], allow_uncommitted=True)
+    with pytest.raises(ParamError, match=r"^auto-ist-hch: the study.s inputs are not what study/walker/inputs"):
+        training.train(walker, ["auto-ist-hch"], allow_uncommitted=True)
+    assert (tmp / walker.runs / "alpha-auto" / "bias" / "hch" / "summary.json").exists()
     unit = tmp / walker.runs / "alpha-auto" / "sac" / "hch"
     summary = json.loads((unit / "summary.json").read_text())
     assert summary["transfer_params"]["steps"] == 150 and len(summary["runs"]) == 4  # 2 levels x 2 seeds

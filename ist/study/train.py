@@ -24,6 +24,7 @@ from pathlib import Path
 
 from ist import executor, pipeline, runs
 from ist.io import read_json, write_json
+from ist.methods import REGISTRY
 from ist.params import ParamError, level_name
 from ist.study import inputs, plan, record
 from ist.study.studies import FIRST, Study
@@ -137,7 +138,8 @@ def train(study: Study = FIRST, names: list[str] = (), level: str | None = None,
     if dirty and not allow_uncommitted:
         raise ParamError(f"the training code differs from the commit a unit would record ({', '.join(dirty[:5])}"
                          f"{' ...' if len(dirty) > 5 else ''}): commit it first")
-    skill_units = [u.name for u in todo if u.method != "sac"]  # sac reads no skills and no key states
+    # sac and bias read no skills and no key states: they train before a study's inputs exist
+    skill_units = [u.name for u in todo if REGISTRY[u.method].upstream is not None or REGISTRY[u.method].bounded]
     if skill_units:
         inputs.require(study.inputs, what=f"{', '.join(skill_units)}: ")
     for unit in todo:
