@@ -38,8 +38,8 @@ pretrain_walker2d: # DIAYN on Walker2d-v5 (stage pretrain_diayn_walker2d; skills
                    # Its episodes end when the walker falls, as Walker2d-v5's do (docs/skills.md, "Walker2d")
   source: diayn          # diayn only: the authors' published skills are HalfCheetah's
   n_skills: 6
-  steps: 300000           # more steps resume the same run (its checkpoint is not keyed by steps or milestones)
-  milestones: [100000, 200000]
+  steps: 600000           # more steps resume the same run (its checkpoint is not keyed by steps or milestones)
+  milestones: [100000, 200000, 300000, 400000, 500000]
   episode_steps: 250     # a skill a 2 s episode (Walker2d steps are 0.008 s), or until it falls
   hidden_sizes: [256, 256]
   disc_hidden_sizes: [256, 256]
