@@ -572,6 +572,38 @@ def test_skills_alone_holds_each_skill_for_the_whole_episode(tmp_path, params):
     assert md[0].startswith("**Primitive skills**") and len([m for m in md if m.startswith("| ")]) == 2 * 1 + 6 + 3
 
 
+def test_skills_alone_on_the_walker2d_study_plays_its_body_and_its_levels(tmp_path):
+    """The Walker2d study's file (body walker2d, the hurdle family only): each skill held alone on its two levels,
+    on Walker2d's hurdles (it falls, so an episode ends before the cap), with skills that record that body; the
+    cheetah's skills are refused by name."""
+    import copy
+
+    import torch
+
+    from ist.bodies import BodyMismatch
+    from ist.distill import SkillNet, save_skill_net
+    from ist.io import load_torch, save_npz, save_torch
+    from ist.study import skills_alone as sa
+
+    torch.manual_seed(0)
+    (tmp_path / "skills").mkdir()
+    save_skill_net(tmp_path / "skills" / "skills.pt", SkillNet(17, 3, 6, [16]), body="walker2d")
+    save_tiny_diayn(tmp_path / "diayn", n_skills=6)
+    save_torch(tmp_path / "diayn" / "policy.pt", {**load_torch(tmp_path / "diayn" / "policy.pt"), "body": "walker2d"})
+    (tmp_path / "collect").mkdir()
+    save_npz(tmp_path / "collect" / "data.npz", states=np.random.default_rng(0).normal(0, 0.2, (200, 17)))
+    write_inputs(tmp_path / "inputs", skills_dir=tmp_path / "skills", collect_dir=tmp_path / "collect",
+                 diayn_dir=tmp_path / "diayn")
+    p = copy.deepcopy(load_study(ROOT / "study" / "walker2d" / "params.yaml"))
+    p["transfer"]["max_steps"] = {m: 300 for m in p["transfer"]["max_steps"]}
+    rows = sa.skills_alone(p, inputs_dir=tmp_path / "inputs", diayn_dir=tmp_path / "diayn", episodes=1)
+    assert len(rows) == (6 + 3) * 2 and {r["level"] for r in rows} == {"hch_d2.2_h0.1", "hch_d2.2_h0.2"}
+    assert all(r["success_rate"] == 0.0 for r in rows)  # random skills never walk 2.2 m
+    save_skill_net(tmp_path / "inputs" / "skills.pt", SkillNet(17, 3, 6, [16]))  # the cheetah's
+    with pytest.raises(BodyMismatch, match="halfcheetah, not walker2d"):
+        sa.skills_alone(p, inputs_dir=tmp_path / "inputs", diayn_dir=tmp_path / "diayn", episodes=1)
+
+
 @pytest.mark.parametrize("page", ["docs/results.md"])  # the README quotes the side-by-side block (test_study_beside)
 def test_the_pages_study_block_quotes_the_committed_tables(page, params):
     """Every cell of the study block (ours, not the paper's italics) is the committed table.csv / differences.csv."""

@@ -27,6 +27,8 @@ PUBLISHED = ("published", "ist_published")
 def skill_sets(params: Mapping[str, Any]) -> tuple[tuple[str, str], ...]:
     """The skill sets of a study: :data:`SKILL_SETS`, and :data:`PUBLISHED` where it trains ``ist_published``."""
     return SKILL_SETS + ((PUBLISHED,) if "ist_published" in params.get("study", {}).get("methods", ()) else ())
+
+
 COLUMNS = ("skills", "skill", "family", "level", "episodes", "success_rate", "mean_final_x", "max_x",
            "mean_skill_success", "mean_skill_final_x")
 
@@ -53,21 +55,23 @@ def skills_alone(params: Mapping[str, Any], *, inputs_dir: str | Path = "study/i
     The skills are the study's (``inputs_dir``: its distilled skills, key states' bound and, in ``diayn/`` unless
     ``diayn_dir`` says otherwise, its primitive skills: ist.study.inputs); ``params`` the study's."""
     from ist import envs, transfer
-    from ist.params import level_name, target_levels
+    from ist.bodies import DEFAULT_BODY
+    from ist.params import FAMILIES, level_name
     from ist.runs import STUDY_DIAYN
     from ist.study.inputs import bound
 
-    tp = params["transfer"]
+    tp, body = params["transfer"], params.get("body", DEFAULT_BODY)
     diayn_dir = Path(inputs_dir) / STUDY_DIAYN if diayn_dir is None else diayn_dir
     inputs = bound(inputs_dir, tp["input_clip"])
     cap = tp["max_steps"]["ist"] if isinstance(tp["max_steps"], Mapping) else tp["max_steps"]
-    levels = target_levels({**params, "transfer": {**tp, "env": "all"}})
+    # every level of the study's envs (a study on another body may hold one family only)
+    levels = [(fam, geom) for fam in FAMILIES if fam in params["envs"] for geom in params["envs"][fam]["levels"]]
     rows = []
     for name, method in skill_sets(params):
-        skills = transfer.load_skills(method, inputs=inputs, skills_dir=inputs_dir, diayn_dir=diayn_dir)
+        skills = transfer.load_skills(method, inputs=inputs, skills_dir=inputs_dir, diayn_dir=diayn_dir, body=body)
         for family, geometry in levels:
-            env = transfer.SkillActionWrapper(envs.make(family, max_steps=cap, **geometry), skills, "select",
-                                              skill_obs=tp["skill_obs"])
+            env = transfer.SkillActionWrapper(envs.make(family, body=body, max_steps=cap, **geometry), skills,
+                                              "select", skill_obs=tp["skill_obs"], body=body)
             for k in range(skills.k):
                 sampled = [_episode(env, k, seed + e, deterministic=False) for e in range(episodes)]
                 mean = _episode(env, k, seed, deterministic=True)
