@@ -511,6 +511,40 @@ def test_the_walker_study_tables_its_one_family_at_a_step_budget(tmp_path, capsy
     assert "fewer training episodes than planned" not in md  # under a step budget each run has its own count
 
 
+def test_fig8_frames_on_the_walker2d_study_render_its_body(tmp_path):
+    """Fig. 8 of the Walker2d study: its IST policy and skills (both Walker2d's) on its hardest hurdle; a policy
+    of the cheetah's is refused by name."""
+    import torch
+
+    from ist import transfer
+    from ist.bodies import BodyMismatch
+    from ist.distill import SkillNet, save_skill_net
+    from ist.io import load_torch, save_npz, save_torch
+    from ist.sac import SAC, SACConfig
+
+    params = load_study(ROOT / "study" / "walker2d" / "params.yaml")
+    geom = {"d": 2.2, "h": 0.2}
+    write_run(tmp_path / "runs", "auto", "ist", "hch", geom, 0, [0, 0], max_steps=20)
+    torch.manual_seed(0)
+    (tmp_path / "skills").mkdir()
+    save_skill_net(tmp_path / "skills" / "skills.pt", SkillNet(17, 3, 6, [16]), body="walker2d")
+    (tmp_path / "collect").mkdir()
+    save_npz(tmp_path / "collect" / "data.npz", states=np.random.default_rng(0).normal(0, 0.2, (200, 17)))
+    save_tiny_diayn(tmp_path / "diayn")
+    save_torch(tmp_path / "diayn" / "policy.pt", {**load_torch(tmp_path / "diayn" / "policy.pt"), "body": "walker2d"})
+    write_inputs(tmp_path / "inputs", skills_dir=tmp_path / "skills", collect_dir=tmp_path / "collect",
+                 diayn_dir=tmp_path / "diayn")
+    run, = study.load_runs(tmp_path / "runs")
+    agent = SAC(21, 4, SACConfig(hidden_sizes=(16,), buffer_size=1, compile=False, device="cpu"))
+    transfer.save_policy(run.path / "policy.pt", agent, "ist", "hch", geom, 20, "walker2d")
+    notes = study.render_ist_frames([run], params, tmp_path / "fig", inputs_dir=tmp_path / "inputs")
+    assert notes == ["hch_d2.2_h0.2: ist_hch_d2.2_h0.2.png, ist_hch_d2.2_h0.2.gif (seed 0)"]
+    assert (tmp_path / "fig" / "ist_hch_d2.2_h0.2.gif").stat().st_size > 0
+    transfer.save_policy(run.path / "policy.pt", agent, "ist", "hch", geom, 20)  # the cheetah's
+    with pytest.raises(BodyMismatch, match="halfcheetah, not walker2d"):
+        study.render_ist_frames([run], params, tmp_path / "fig2", inputs_dir=tmp_path / "inputs")
+
+
 def test_the_stage_keeps_fig8_with_no_frames(tmp_path, capsys):
     """--no-frames: the frames drawn before stay (the figures directory is swapped in whole); the curves are redrawn."""
     import importlib.util

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
+from ist.bodies import DEFAULT_BODY
 from ist.params import FAMILIES
 from ist.study.load import Run
 from ist.study.plan import episode_cap, format_alpha, study_levels
@@ -17,7 +18,7 @@ def render_ist_frames(runs: Sequence[Run], params: Mapping[str, Any], out_dir: s
 
     For each family, the IST run of the lowest seed at ``alpha`` on its hardest level
     (``which="last"``, the family's last level) or on every level (``"all"``), rendered as
-    ``stages/tables.py`` does (deterministic policy, skills sampled). Needs the run's
+    ``stages/tables.py`` does (deterministic policy, skills sampled), on the study's body. Needs the run's
     ``policy.pt`` and the study's skills and key states' bound (``inputs_dir``: ist.study.inputs);
     whatever is missing is skipped. A level whose two files are in ``keep_dir`` (the frames drawn
     before) is copied from there, not redrawn: a replay on another CPU rounds into another episode.
@@ -61,15 +62,15 @@ def render_ist_frames(runs: Sequence[Run], params: Mapping[str, Any], out_dir: s
         from ist import executor, transfer
         from ist.render import render_frames, save_gif, save_strip
 
-        tp = params["transfer"]
+        tp, body = params["transfer"], params.get("body", DEFAULT_BODY)
         inputs = study_inputs.bound(inputs_dir, tp["input_clip"])
         out_dir = Path(out_dir)
         for r, policy in todo:
-            agent, _ = transfer.load_policy(policy)
+            agent, _ = transfer.load_policy(policy, body=body)
             cap = r.max_steps or episode_cap(tp, "ist")
             # the policy as trained and evaluated: deterministic, its skills sampled (as stages/tables.py draws it)
             env = transfer.make_method_env("ist", r.family, dict(r.geometry), cap, inputs=inputs,
-                                           skills_dir=inputs_dir, skill_obs=tp["skill_obs"],
+                                           skills_dir=inputs_dir, skill_obs=tp["skill_obs"], body=body,
                                            render_mode="rgb_array", width=320, height=240)
             with executor.torch_threads(r.threads):  # as it trained: another count rounds it into another episode
                 frames = render_frames(env, policy=lambda o, a=agent: a.act(o, deterministic=True), steps=cap,
