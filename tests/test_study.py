@@ -191,7 +191,7 @@ def test_success_within_counts_only_successes_inside_the_window(tmp_path):
 
 
 def test_units_cover_the_grid_and_the_arm(params):
-    us = study.units(params)
+    us = [u for u in study.units(params) if not u.budget]  # the budget's units: test_study_unit.py
     main = [u for u in us if u.alpha == "auto"]
     arm = [u for u in us if u.alpha == "0.5"]
     assert len(main) == 12 and len(arm) == 4 and len(us) == 16
@@ -280,7 +280,7 @@ def test_estimate_minutes_on_known_numbers(params):
     assert study.estimate_minutes(ist, 400, overhead_minutes=0) == pytest.approx(30.0)
     assert study.estimate_minutes(ist, 400) == pytest.approx(31.0)
     assert study.estimate_minutes(pss, 400, overhead_minutes=0) == pytest.approx(60.0)
-    assert all(study.estimate_minutes(u, 372) <= 90 for u in study.units(params))
+    assert all(study.estimate_minutes(u, 372) <= 90 for u in study.units(params) if not u.budget)
     with pytest.raises(ValueError):
         study.estimate_minutes(ist, 0)
 

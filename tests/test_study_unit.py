@@ -384,10 +384,11 @@ def test_the_authors_study_plans_its_five_methods_on_nine_levels_and_the_papers_
     assert up["transfer"]["episodes"] == 1000 and up["transfer"]["methods"] == ["ist_published"]
     assert up["transfer"]["max_steps"]["ist_published"] == 500
     assert plan.unit_params(params, budgets[-1])["transfer"]["methods"] == ["sac"]
-    # the first study's plan is what it was: its params file names none of the new keys
+    # the first study's grid is what it was; its budget adds IST and PSS on our skills at the paper's budget
     first = STUDIES["first"].load_params()
-    assert first["study"]["methods"] == ["ist", "pst", "pss", "sac"] and first["study"]["budget"] is None
-    assert len(plan.units(first)) == 16
+    assert first["study"]["methods"] == ["ist", "pst", "pss", "sac"]
+    assert [u.name for u in plan.units(first) if u.budget] == ["1000ep-auto-ist-hch", "1000ep-auto-pss-hch"]
+    assert len([u for u in plan.units(first) if not u.budget]) == 16
 
 
 def test_the_authors_study_plans_the_slab_beside_the_ramp():

@@ -318,7 +318,9 @@ def study_markdown(table: pd.DataFrame, levels: Sequence[Level], expected: Seque
     """``reports/study/table.md``: the main block (``alpha: auto``; beside the paper where its levels are the
     paper's), the arm's block (and, given ``temps``, each method's rate at the fixed alpha minus its rate at auto;
     none with ``arm_alpha`` None), IST's differences, and what is missing. A study whose units train to a step
-    budget (``Unit.steps``) says so, and counts no run short of episodes."""
+    budget (``Unit.steps``) says so, and counts no run short of episodes. The units of ``study.budget`` (another
+    number of episodes, whose runs the level stage reads) are not this table's."""
+    expected = [u for u in expected if not u.budget]
     seeds = sorted({s for u in expected for s in u.seeds})
     episodes = sorted({u.episodes for u in expected})
     steps = sorted({u.steps for u in expected if u.steps is not None})
