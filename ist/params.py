@@ -572,6 +572,11 @@ def load_study(path: str | Path = "study/params.yaml") -> dict:
     return load(path, STUDY_SCHEMA)
 
 
+def run_steps(episodes: int, cap: int, steps: int | None) -> int:
+    """The most env steps a run takes: ``episodes`` at the episode cap, or ``steps`` (``transfer.steps``) if fewer."""
+    return episodes * cap if steps is None else min(episodes * cap, steps)
+
+
 def families(params: dict) -> list[str]:
     """The target families that `transfer.env` selects."""
     env = params["transfer"]["env"]

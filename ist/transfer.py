@@ -41,6 +41,7 @@ import torch
 from ist import envs, methods
 from ist.bodies import DEFAULT_BODY, body_record, check_body, recorded_body
 from ist.params import ALL_METHODS, level_name
+from ist.params import run_steps as params_run_steps
 from ist.rollout import rollout
 from ist.sac import SAC, PopulationSAC, SACConfig, train_population
 
@@ -375,9 +376,8 @@ def run_seed(seed: int, level: str) -> int:
 
 
 def run_steps(tp: dict, max_steps: int) -> int:
-    """The most env steps a run takes: ``episodes`` x the cap, or ``tp['steps']`` where that is fewer."""
-    full = tp["episodes"] * max_steps
-    return full if tp.get("steps") is None else min(full, tp["steps"])
+    """The most env steps a run of the ``transfer`` params ``tp`` takes (:func:`ist.params.run_steps`)."""
+    return params_run_steps(tp["episodes"], max_steps, tp.get("steps"))
 
 
 def run_population(method: str, runs: Sequence[tuple[str, dict, int]], tp: dict, *, inputs: InputBound | None = None,

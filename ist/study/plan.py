@@ -12,7 +12,7 @@ import math
 from dataclasses import dataclass
 from typing import Any, Mapping, Sequence
 
-from ist.params import ALL_METHODS, FAMILIES, METHODS, ParamError, level_name
+from ist.params import ALL_METHODS, FAMILIES, METHODS, ParamError, level_name, run_steps
 from ist.report import level_label
 
 #: member env steps per second of a unit training at 1 thread beside another unit (fp32, everything
@@ -129,8 +129,7 @@ class Unit:
     @property
     def run_steps(self) -> int:
         """The most env steps one of its runs trains: every episode at its cap, or ``steps`` where fewer."""
-        full = self.episodes * self.max_steps
-        return full if self.steps is None else min(full, self.steps)
+        return run_steps(self.episodes, self.max_steps, self.steps)
 
 
 def episode_cap(tp: Mapping[str, Any], method: str) -> int:
@@ -236,8 +235,9 @@ def estimate_minutes(unit: Unit, member_steps_per_s: float = MEASURED_MEMBER_STE
     """An upper bound of a unit's wall-clock minutes at ``member_steps_per_s``.
 
     Every training episode is counted at its full cap (success ends episodes early, so real runs
-    take less), or the run's ``steps`` budget where that is less, plus the evaluation episodes (``evals`` x ``eval_episodes`` a run, also at the cap,
-    counted at the training rate though they make no updates), plus ``overhead_minutes`` (compiling
+    take less), or the run's ``steps`` budget where that is less, plus the evaluation episodes
+    (``evals`` x ``eval_episodes`` a run, also at the cap, counted at the training rate though they
+    make no updates), plus ``overhead_minutes`` (compiling
     the update: about 35 s cold, 5 s from torch's cache; loading; writing). The default rate is a unit's
     at 1 thread beside another unit on the study's AMX CPU; a CPU without AMX is about 2x slower.
     """
