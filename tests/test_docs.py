@@ -426,7 +426,8 @@ def test_the_readmes_figure_holds_the_readmes_table():
         shown = ["—" if c == "failure" else f"{c[0]:.1f}" for c in rows[fig_label]]
         assert [c.strip("*") for c in table[front_label]] == shown, front_label
     budget_row = rows["IST on their published skills, 1,000 episodes"]
-    assert [i for i, c in enumerate(budget_row) if c] == [[lv.name for lv in levels].index("hcu_h0.3")]
+    at_budget = set(budget[budget["method"] == "ist_published"]["level"])  # the levels it ran at 1,000 episodes
+    assert [i for i, c in enumerate(budget_row) if c] == [i for i, lv in enumerate(levels) if lv.name in at_budget]
     rate, lo, hi = budget_row[[lv.name for lv in levels].index("hcu_h0.3")]
     assert lo < rate < hi and f"{rate:.1f} [{lo:.1f}, {hi:.1f}]" == table["IST, their published skills, 1000 episodes"][7]
 
