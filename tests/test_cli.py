@@ -71,5 +71,9 @@ def test_python_m_ist_lists_the_units_of_the_first_study():
     p = _ist("study", "list")
     assert p.returncode == 0, p.stderr
     lines = p.stdout.splitlines()
-    assert len(lines) == 16 and lines[0].split()[:4] == ["auto-ist-hch", "3/3", "levels", "(complete)"]
-    assert all("(complete)" in ln for ln in lines)  # the first study is complete: every unit is committed data
+    assert len(lines) == 18 and lines[0].split()[:4] == ["auto-ist-hch", "3/3", "levels", "(complete)"]
+    # the grid is complete, every unit committed data; its budget's two units (1,000 episodes) are to train
+    grid = [ln for ln in lines if not ln.startswith("1000ep-")]
+    assert len(grid) == 16 and all("(complete)" in ln for ln in grid)
+    assert [ln.split()[:2] for ln in lines if ln.startswith("1000ep-")] == [["1000ep-auto-ist-hch", "0/1"],
+                                                                            ["1000ep-auto-pss-hch", "0/1"]]
