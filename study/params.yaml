@@ -51,3 +51,6 @@ study:             # Table 1 with seeds and intervals (docs/results.md, "The stu
                          # train UNIT --level LEVEL` in two processes), and a fresh checkout resumes a unit at its
                          # first level not yet in git. The HCH units of IST, PST, SAC and auto-ist-hca ran as one
                          # population of 9 (their summaries: members 9, shards 1)
+  budget:                # the paper's budget on our skills: IST and PSS on the hurdle column at 1,000 episodes a run
+  - {episodes: 1000, methods: [ist, pss], levels: [hch_d2.2_h0.3]}  # (episodes-1000/ below the runs; SAC's: the
+                         # authors' study, which reuses no skills)
