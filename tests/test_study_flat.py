@@ -91,3 +91,8 @@ def test_the_command_writes_each_seed_and_the_hurdles_and_keeps_a_finished_seed(
     flat.command(path, tmp_path / "flat", [0], 120, 2.2, [0.1], 1)  # a finished seed is read, not retrained
     assert (tmp_path / "flat" / "seed0" / "policy.pt").read_bytes() == before
     assert not list((tmp_path / "data" / ".checkpoints").glob("flat-*.pt"))  # removed once written
+
+
+def test_the_default_out_is_flat_beside_a_studys_params_and_never_a_flat_inside_flat():
+    assert flat.default_out("study/walker2d/params.yaml") == Path("study/walker2d/flat")
+    assert flat.default_out("study/walker2d/flat/params.yaml") == Path("study/walker2d/flat")  # rerun in place

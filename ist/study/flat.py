@@ -137,6 +137,13 @@ def hurdle_rates(agent, body: str, d: float, heights: Sequence[float], episodes:
     return out
 
 
+def default_out(params_path: str | Path) -> Path:
+    """Where ``ist study flat`` writes without ``--out``: ``flat/`` beside the params file (a study's), or the
+    params file's own folder where that is a ``flat/`` already (the params a committed measurement ran with)."""
+    parent = Path(params_path).parent
+    return parent if parent.name == "flat" else parent / "flat"
+
+
 def command(params_path: str | Path, out: str | Path, seeds: Sequence[int], steps: int, d: float,
             heights: Sequence[float], episodes: int) -> list[dict[str, Any]]:
     """``ist study flat``: :func:`train_flat` for each seed (a seed whose summary.json is there is kept), then
