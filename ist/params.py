@@ -370,8 +370,8 @@ STUDY_SCHEMA: dict[str, Any] = {
         "arm_alpha": _or_null(_float(0, lo_open=True)),  # null: no temperature arm
         "arm_levels": _or_null(_level_names),  # the levels of the temperature arm, by name (level_name)
         "threads": _int(1),
-        "by_level": _method_subset,
-        "steps": Optional(_or_null(_int(1)), None),  # each run's env-step budget (transfer.steps); null: none  # methods whose units train one population a level (ist.study.plan.Unit)
+        "by_level": _method_subset,  # methods whose units train one population a level (ist.study.plan.Unit)
+        "steps": Optional(_or_null(_int(1)), None),  # each run's env-step budget (transfer.steps); null: none
         "budget": Optional(_budget, None),  # units at another number of episodes (episodes-<n>/ below the runs)
         "reuse": Optional(_reuse, {}),  # methods whose runs come from another study, e.g. {sac: first}
         "slab": Optional(_layout_group, None),  # methods on HCA levels laid out as the authors' slab

@@ -34,14 +34,15 @@ def main(st: Study, n_boot: int = aggregate.N_BOOT) -> None:
 
     bounds = budget.budget_table(runs, budget_runs, levels)
     write_text(st.reports / "budget.csv", bounds[list(budget.BUDGET_COLUMNS)].to_csv(index=False, float_format="%.6g"))
-    diffs = budget.budget_differences(budget_runs, n_boot=min(n_boot, 10_000))
+    diff_draws = min(n_boot, 10_000)  # the tables' bootstrap size: each pair is two resampled populations
+    diffs = budget.budget_differences(budget_runs, n_boot=diff_draws)
     write_text(st.reports / "budget_differences.csv", diffs.to_csv(index=False, float_format="%.6g"))
     md_budget = budget.budget_markdown(bounds, study_name=st.name, episodes=episodes) + "\n\n" + "\n".join([
         "## At the paper's budget: each method against the paper's cell and the others", "",
         "The runs of 1,000 training episodes (`episodes-1000/` below the runs), each method's rate minus the paper's "
         "cell (its interval is the method's own, shifted: the paper gives none) and minus each other method's, with "
         "the 95 % interval of the same two-level bootstrap (each method's seeds and episodes resampled on their own; "
-        "10,000 draws).", "", budget.budget_differences_markdown(diffs), ""])
+        f"{diff_draws:,} draws).", "", budget.budget_differences_markdown(diffs), ""])
     write_text(st.reports / "budget.md", md_budget)
 
     methods = [*params["study"]["methods"], *params["study"].get("reuse", {})]

@@ -26,15 +26,15 @@ from pathlib import Path
 
 from ist import pipeline, study
 from ist.io import write_json, write_text
-from ist.bodies import get_body
+from ist.bodies import DEFAULT_BODY, get_body
 from ist.params import ALL_METHODS, FAMILIES
 from ist.study.studies import FIRST, Study, get
 
 
-def _layout(st: Study, params: dict) -> dict:
+def _layout(params: dict) -> dict:
     """table.md's title and rows: the first study's Table 1 (the paper's four), or a study on another body (its
     methods, bias among them)."""
-    if params["body"] == "halfcheetah":
+    if params["body"] == DEFAULT_BODY:
         return {}
     body = get_body(params["body"])
     return {"title": f"The {body.label} study: {', '.join(params['study']['methods'])} on its levels",
@@ -61,7 +61,7 @@ def main(st: Study = FIRST, frames: bool = True, n_boot: int = study.N_BOOT) -> 
                study.success_within(runs, window).to_csv(index=False, float_format="%.6g"))
     write_text(out / "table.md", study.study_markdown(table, levels, expected, runs, caps=caps, diffs=diffs, temps=temps,
                                                       arm_alpha=params["study"]["arm_alpha"],
-                                                      arm_levels=params["study"]["arm_levels"], **_layout(st, params)))
+                                                      arm_levels=params["study"]["arm_levels"], **_layout(params)))
     write_json(out / "metrics.json", study.flat_metrics(table))
 
     arm_alpha = params["study"]["arm_alpha"]  # None: a study with no temperature arm

@@ -231,10 +231,9 @@ def budget_differences(budget_runs: Sequence[Run], *, n_boot: int = 10_000, seed
     methods, the first in :data:`METHOD_ORDER` minus the later, with the two-level bootstrap of
     :func:`ist.study.bootstrap.bootstrap_difference_ci` (each method's seeds and episodes resampled on their own)."""
     from ist.study.bootstrap import bootstrap_ci, bootstrap_difference_ci
+    from ist.study.tables import by_cell
 
-    cells: dict[tuple[str, str], list[Run]] = {}
-    for r in sorted(budget_runs, key=lambda r: r.seed):
-        cells.setdefault((r.level, r.method), []).append(r)
+    cells = {(lv, m): rs for (_, m, lv), rs in by_cell(budget_runs).items()}  # the budget's runs: alpha auto
     order = {m: i for i, m in enumerate(METHOD_ORDER)}
     rows = []
     for level in sorted({lv for lv, _ in cells}):

@@ -115,17 +115,18 @@ def hurdle_rates(agent, body: str, d: float, heights: Sequence[float], episodes:
     from ist import envs
     from ist.rollout import rollout
 
+    bad = [kind for kind in actions if kind not in ACTIONS]
+    if bad:
+        raise ValueError(f"actions must be among {', '.join(ACTIONS)}, got {bad[0]!r}")
     out = []
     for h in heights:
         env = envs.make("hc", body=body, max_steps=max_steps) if h == 0 else \
             envs.make("hch", body=body, d=d, h=h, max_steps=max_steps)
         for kind in actions:
-            if kind not in ACTIONS:
-                raise ValueError(f"actions must be among {', '.join(ACTIONS)}, got {kind!r}")
+            act = partial(_act, agent, None if h == 0 else body, kind == "deterministic")
             wins = []
             for i in range(episodes):
                 agent.generator.manual_seed(seed + i)
-                act = partial(_act, agent, None if h == 0 else body, kind == "deterministic")
                 if h == 0:
                     r = rollout(env, act, seed=seed + i, record=lambda e, o, info: float(e.unwrapped.data.qpos[0]))
                     wins.append(reached(r["records"][1:], r["length"] < max_steps, d))
