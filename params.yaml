@@ -22,6 +22,8 @@ pretrain:          # DIAYN on the source env hc (paper Sec. 3, Eq. 1-2)
   q_lr: 0.0003
   disc_lr: 0.0003
   disc_features: x_velocity  # full | qvel | x_velocity: what the discriminator q(z|f(s')) sees of the observation
+  healthy_reward: 0.0    # added to DIAYN's reward on each step that does not fall (0: the paper's DIAYN; the
+                         # cheetah never falls)
                          # (full = the paper's DIAYN; qvel = the 9 velocities; x_velocity = torso forward velocity)
   batch_size: 256
   buffer_size: 100000
@@ -91,6 +93,8 @@ transfer:          # Sec. 5-6: IST, PST, PSS and SAC on the target envs (Table 1
   seeds: [0]             # one training run per seed and level (paper: several)
   episodes: 20           # training episodes per run (paper: 1000; the study: 150). 20 keeps `dvc repro` under an hour
                          # on this CPU (no AMX): 40 would take an estimated 90 min (README)
+  steps: null            # or the most env steps a run takes: it ends at that or its episodes, whichever is first,
+                         # its rate over the episodes it finished (a budget for a body that falls: study/walker2d)
   eval_episodes: 5       # deterministic episodes of the final policy (beyond the paper)
   max_steps: {ist: 500, pst: 500, pss: 1000, sac: 500}  # episode cap per method (the authors' code);
                          # one integer sets all. ist_published and bias take ist's unless named here.
