@@ -198,7 +198,11 @@ def test_transfer_budget_must_pass_learning_starts():
         validate(_with("transfer.steps", 256, "transfer.learning_starts", 256))
     validate(_with("transfer.steps", 257, "transfer.learning_starts", 256))
     assert validate(_with("transfer.steps", 10**9))["transfer"]["steps"] == 10**9
-    assert validate(copy.deepcopy(PARAMS))["transfer"]["steps"] is None  # absent: no step budget, as before the key existed
+    assert validate(copy.deepcopy(PARAMS))["transfer"]["steps"] is None  # params.yaml's null: no step budget
+    absent = copy.deepcopy(PARAMS)
+    del absent["transfer"]["steps"], absent["pretrain"]["healthy_reward"]
+    assert validate(absent)["transfer"]["steps"] is None  # absent: as before the key existed
+    assert validate(absent)["pretrain"]["healthy_reward"] == 0.0
     for bad in (0, 2.5, "1e5"):
         with pytest.raises(ParamError, match=r"^transfer\.steps must be an integer >= 1"):
             validate(_with("transfer.steps", bad))
