@@ -3,9 +3,8 @@
 # ist/pipeline.py, ist/io.py and what the params check imports (ist/bodies.py, ist/geometry.py, ist/methods.py)
 # where the stage itself never reaches it; the params' values are tracked.
 # `body` (halfcheetah | walker2d) picks the skills and levels every stage from collect_states_actions on uses.
-# Walker2d's DIAYN (`python stages/pretrain_diayn.py walker2d`, into data/diayn_walker2d) becomes a stage here, and
-# data/diayn_walker2d a dep of the stages below, with its shipped skills: until then a fresh clone's `dvc repro`
-# would train it for hours (docs/not-done.md).
+# Its DIAYN skills train in their own stage each (pretrain_diayn, pretrain_diayn_walker2d), into their own place
+# (data/diayn, data/diayn_walker2d), both shipped in git: a fresh clone's `dvc repro` trains neither.
 # `dvc repro` runs it all; `dvc exp run -S transfer.env=hcu` reruns only transfer and tables.
 stages:
   pretrain_diayn:
@@ -38,6 +37,35 @@ stages:
       - reports/diayn_length.tsv:
           cache: false
 
+  pretrain_diayn_walker2d:  # the same DIAYN on Walker2d-v5 (ist/bodies.py), into its own place
+    cmd: python stages/pretrain_diayn.py walker2d
+    deps:
+      - stages/pretrain_diayn.py
+      - ist/sac
+      - ist/diayn.py
+      - ist/bodies.py
+      - ist/source.py
+      - ist/gl.py
+      - ist/rollout.py
+      - ist/authors.py      # the stage script imports it (pretrain.source: authors is the cheetah's)
+    params:
+      - seed
+      - device
+      - compile
+      - pretrain_walker2d
+    outs:
+      - data/diayn_walker2d:  # shipped in git like the cheetah's
+          cache: false
+          persist: true
+    metrics:
+      - reports/study/walker2d/diayn.json:
+          cache: false
+    plots:
+      - reports/study/walker2d/diayn.tsv:
+          cache: false
+      - reports/study/walker2d/diayn_length.tsv:
+          cache: false
+
   collect_states_actions:
     cmd: python stages/collect_states_actions.py
     deps:
@@ -51,6 +79,7 @@ stages:
       - ist/rollout.py
       - ist/bodies.py
       - data/diayn
+      - data/diayn_walker2d
     params:
       - seed
       - device
@@ -137,6 +166,7 @@ stages:
       - ist/bodies.py
       - data/authors       # ist_published composes IcaNet.115.pt
       - data/diayn
+      - data/diayn_walker2d
       - data/skills
       - data/collect       # the key states S~ bound every skill method's inputs (transfer.input_clip)
     params:
@@ -181,9 +211,11 @@ stages:
       - ist/bodies.py
       - data/transfer
       - data/diayn
+      - data/diayn_walker2d
       - data/skills
       - data/collect
       - reports/diayn_length.tsv
+      - reports/study/walker2d/diayn_length.tsv
     params:
       - body
       - transfer

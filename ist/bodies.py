@@ -53,9 +53,8 @@ class Body:
         qvel_clip: the observation clips velocities to +- this (Walker2d-v5: 10), or None.
         skills_dir: where its pretrained DIAYN skills live (git-tracked, shipped).
         pretrain_group: the params group its DIAYN trains with.
-        pretrain_stage: the stage that trains them (its name keys its checkpoint and labels its progress).
-        skills_command: what a missing skill set asks the user to run: ``dvc repro`` of the stage, or the
-            stage script itself while the stage is not in dvc.yaml (Walker2d's, until its skills ship).
+        pretrain_stage: the stage that trains them (its name keys its checkpoint and labels its progress; a
+            missing skill set asks for ``dvc repro`` of it).
         diayn_reports: where that stage writes its metrics, training log and milestones.
         target_ids: the Gymnasium ids of its target families.
         authors_skills: whether ``pretrain.source: authors`` (the authors' published skills) applies.
@@ -80,7 +79,6 @@ class Body:
     skills_dir: str
     pretrain_group: str
     pretrain_stage: str
-    skills_command: str
     diayn_reports: dict[str, str] = field(default_factory=dict)
     target_ids: dict[str, str] = field(default_factory=dict)
     authors_skills: bool = False
@@ -117,7 +115,6 @@ BODIES: dict[str, Body] = {
         pitch_range=(-2.85, 3.0), healthy_height=None, terminate_unhealthy=False,
         source_max_steps=1000, target_max_steps=500, dt=0.05, step_reward=-1.0, qvel_clip=None,
         skills_dir="data/diayn", pretrain_group="pretrain", pretrain_stage="pretrain_diayn",
-        skills_command="pretrain_diayn",
         diayn_reports={"metrics": "reports/diayn.json", "log": "reports/plots/diayn.tsv",
                        "milestones": "reports/diayn_length.tsv"},
         target_ids={"hch": "ist/HalfCheetahHurdle-v0", "hca": "ist/HalfCheetahAscending-v0",
@@ -129,7 +126,7 @@ BODIES: dict[str, Body] = {
         pitch_range=(-1.0, 1.0), healthy_height=(0.8, 2.0), terminate_unhealthy=True,
         source_max_steps=1000, target_max_steps=1000, dt=0.008, step_reward=1.0, qvel_clip=10.0,
         skills_dir="data/diayn_walker2d", pretrain_group="pretrain_walker2d",
-        pretrain_stage="pretrain_diayn_walker2d", skills_command="python stages/pretrain_diayn.py walker2d",
+        pretrain_stage="pretrain_diayn_walker2d",
         diayn_reports={"metrics": "reports/study/walker2d/diayn.json", "log": "reports/study/walker2d/diayn.tsv",
                        "milestones": "reports/study/walker2d/diayn_length.tsv"},
         target_ids={"hch": "ist/Walker2dHurdle-v0", "hca": "ist/Walker2dAscending-v0",

@@ -69,7 +69,7 @@ def method_jobs(method: str, params: dict, stage: str = "transfer",
     upstream_file = UPSTREAM.get(method)
     if body.name != DEFAULT_BODY and "diayn_dir" in dirs:  # the body's own primitive skills
         dirs["diayn_dir"] = body.skills_dir
-        upstream_file = (Path(body.skills_dir) / "policy.pt", body.skills_command)
+        upstream_file = (Path(body.skills_dir) / "policy.pt", body.pretrain_stage)
     if inputs_dir is not None and REGISTRY[method].skills == "independent":
         dirs["skills_dir"] = str(inputs_dir)
         upstream_file = (Path(inputs_dir) / STUDY_SKILLS, STUDY_INPUTS_CMD)

@@ -16,7 +16,7 @@ from ist.params import load
 def main() -> None:
     params = load()
     c, seed, body = params["collect"], params["seed"], body_of(params)
-    agent, n_skills = diayn.load_skills(pipeline.require(body.skills_dir, body.skills_command), seed=seed,
+    agent, n_skills = diayn.load_skills(pipeline.require(body.skills_dir, body.pretrain_stage), seed=seed,
                                         device=params["device"], body=body.name)
     policy = diayn.skill_policy(agent, n_skills)
     states, skill_ids = collect.collect_states(lambda: diayn.make_source_env(c["T"], body.name), policy, n_skills,

@@ -56,7 +56,7 @@ def draw_skills(pre: dict, body_name: str) -> None:
     from ist.render import render_skill_gifs
 
     body = get_body(body_name)
-    agent, n = diayn.load_skills(pipeline.require(body.skills_dir, body.skills_command), device="cpu", body=body.name)
+    agent, n = diayn.load_skills(pipeline.require(body.skills_dir, body.pretrain_stage), device="cpu", body=body.name)
     traces = []
     for z in range(n):
         env = diayn.SkillEnv(diayn.make_source_env(diayn.EVAL_STEPS, body.name), n, skill=z)

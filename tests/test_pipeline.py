@@ -245,13 +245,13 @@ def test_exp_run_on_the_authors_skills_runs_every_stage_on_them(repo: Path, tmp_
 
 
 def test_exp_run_on_walker2d_runs_every_stage_on_its_skills(repo: Path, tmp_path: Path):
-    """`dvc exp run -S body=walker2d` on Walker2d skills trained by the stage script (tiny): the cheetah's DIAYN does
-    not rerun, and every later stage runs on Walker2d's skills and levels, recording the body."""
+    """`dvc exp run -S body=walker2d` on the Walker2d skills of the repro above (its stage, tiny): neither DIAYN
+    reruns, and every later stage runs on Walker2d's skills and levels, recording the body."""
     exp = tmp_path / "walker"
     shutil.copytree(repo, exp)
-    _run([sys.executable, "stages/pretrain_diayn.py", "walker2d"], exp)
     p = _run(["dvc", "exp", "run", "-S", "body=walker2d", "-S", "transfer.env=hch"], exp)
-    assert "'pretrain_diayn' didn't change" in p.stdout, p.stdout
+    for skills in ("pretrain_diayn", "pretrain_diayn_walker2d"):
+        assert f"'{skills}' didn't change" in p.stdout, p.stdout
     assert "Running stage 'collect_states_actions'" in p.stdout and "Running stage 'transfer@pss'" in p.stdout
     from ist.io import load_torch
 
@@ -288,4 +288,5 @@ def test_missing_upstream_names_the_stage_to_run(tmp_path: Path):
     walker = yaml.safe_load((fresh / "params.yaml").read_text())
     (fresh / "params.yaml").write_text(yaml.safe_dump({**walker, "body": "walker2d"}, sort_keys=False))
     p = _run([sys.executable, "stages/collect_states_actions.py"], fresh, check=False)
-    assert "data/diayn_walker2d is missing: write it first (`python stages/pretrain_diayn.py walker2d`)" in p.stderr
+    assert "data/diayn_walker2d is missing: run the upstream stage first (`dvc repro pretrain_diayn_walker2d`)" \
+        in p.stderr

@@ -436,8 +436,8 @@ def test_ist_study_inputs_of_a_walker2d_study_reads_its_skills_and_refuses_the_c
     (tmp / "study" / "walker").mkdir(parents=True)
     params = yaml.safe_load((tmp / "study" / "params.yaml").read_text())
     (tmp / walker.params).write_text(yaml.safe_dump({**params, "body": "walker2d"}, sort_keys=False))
-    with pytest.raises(SystemExit, match=r"data/diayn_walker2d/policy\.pt is missing: write it first "
-                                         r"\(`python stages/pretrain_diayn\.py walker2d`\)"):
+    with pytest.raises(SystemExit, match=r"data/diayn_walker2d/policy\.pt is missing: run the upstream stage first "
+                                         r"\(`dvc repro pretrain_diayn_walker2d`\)"):
         inputs.command(walker)
     save_tiny_diayn(tmp / "data" / "diayn_walker2d")
     with pytest.raises(BodyMismatch, match=r"data/collect/data\.npz \(study walker\) was made on body halfcheetah, "

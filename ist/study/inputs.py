@@ -135,7 +135,7 @@ def command(study: Study = FIRST, force: bool = False) -> None:
     body = body_of(study.load_params())
     pipeline.require("data/skills/skills.pt", "distill_skills")
     collect = pipeline.require("data/collect/data.npz", "collect_states_actions")
-    pipeline.require(Path(body.skills_dir) / "policy.pt", body.skills_command)
+    pipeline.require(Path(body.skills_dir) / "policy.pt", body.pretrain_stage)
     check_body(recorded_body(load_npz(collect)), body.name, f"{collect} (study {study.name})")
     rec = write(d, diayn_dir=body.skills_dir,
                 made_by={"cpu": record.cpu_model(), "torch_cpu_capability": torch.backends.cpu.get_cpu_capability(),

@@ -1,0 +1,33 @@
+# The Walker2d study's pipeline (docs/results.md, "A second body"): what it computes from its inputs
+# (study/walker2d/inputs: Walker2d's DIAYN skills, distilled at params.yaml's values) and, once they are
+# committed, its runs (study/walker2d/runs, written by `ist study train UNIT --study walker2d`). Every stage
+# reads the study's own params file and inputs, never params.yaml or data/.
+# `dvc repro study/walker2d/dvc.yaml` redraws it.
+stages:
+  skills_alone:
+    wdir: ../..
+    cmd: python stages/study_skills.py --study walker2d
+    deps:
+    - stages/study_skills.py
+    - ist/study/skills_alone.py
+    - ist/study/inputs.py
+    - ist/study/studies.py
+    - ist/transfer.py
+    - ist/envs.py
+    - ist/source.py
+    - ist/bodies.py
+    - ist/distill.py
+    - ist/diayn.py
+    - study/walker2d/inputs
+    params:
+    - study/walker2d/params.yaml:
+      - body
+      - envs
+      - transfer.max_steps
+      - transfer.input_clip
+      - transfer.skill_obs
+    outs:
+    - reports/study/walker2d/skills_alone.csv:
+        cache: false
+    - reports/study/walker2d/skills_alone.md:
+        cache: false
