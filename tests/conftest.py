@@ -19,12 +19,3 @@ def one_thread():
     torch.set_num_threads(1)
     yield
     torch.set_num_threads(n)
-
-
-# The end-to-end pipeline's file takes about half the suite: it goes first, so that under xdist
-# (pyproject's addopts, a file a worker) one worker runs it while the other runs everything else.
-LONGEST_FIRST = ("test_pipeline.py",)
-
-
-def pytest_collection_modifyitems(items: list) -> None:
-    items.sort(key=lambda item: item.path.name not in LONGEST_FIRST)  # stable: every file keeps its order
