@@ -22,9 +22,9 @@ pretrain:          # DIAYN on the source env hc (paper Sec. 3, Eq. 1-2)
   q_lr: 0.0003
   disc_lr: 0.0003
   disc_features: x_velocity  # full | qvel | x_velocity: what the discriminator q(z|f(s')) sees of the observation
+                         # (full = the paper's DIAYN; qvel = the 9 velocities; x_velocity = torso forward velocity)
   healthy_reward: 0.0    # added to DIAYN's reward on each step that does not fall (0: the paper's DIAYN; the
                          # cheetah never falls)
-                         # (full = the paper's DIAYN; qvel = the 9 velocities; x_velocity = torso forward velocity)
   batch_size: 256
   buffer_size: 100000
   learning_starts: 5000  # random actions (and no updates) before this many steps

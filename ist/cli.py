@@ -142,8 +142,8 @@ def _args_inputs(p):
 def _args_flat(p):
     p.add_argument("--params", required=True, metavar="PATH", help="the params file whose body and transfer "
                    "hyperparameters SAC trains with (a study's, or params.yaml with body: walker2d)")
-    p.add_argument("--out", default=None, help="where the runs and hurdles.csv go (default <the params' folder>/flat, or that folder itself where "
-                   "it is a flat/ already)")
+    p.add_argument("--out", default=None, help="where the runs and hurdles.csv go (default <the params' folder>/flat, "
+                   "or that folder itself where it is a flat/ already)")
     p.add_argument("--seeds", type=int, nargs="+", default=[0], metavar="S", help="seeds (default 0)")
     p.add_argument("--steps", type=int, default=300_000, help="env steps a seed (default 300000)")
     p.add_argument("--d", type=float, default=2.2, help="the hurdles' finish line (m, default 2.2)")
