@@ -95,16 +95,15 @@ stages:
         cache: false
     - reports/study/aggregate.md:
         cache: false
-  untrained:  # success before learning: each method's untrained policy and random actions, and the paper's cells
+  untrained_rollouts:  # each method's untrained policy and random actions on every level: it reads no run
     wdir: ..
-    cmd: python stages/study_untrained.py
+    cmd: python stages/study_untrained_rollouts.py
     deps:
-    - stages/study_untrained.py
+    - stages/study_untrained_rollouts.py
     - ist/study/untrained.py
     - ist/study/inputs.py
     - ist/study/plan.py
     - ist/study/studies.py
-    - ist/study/tables.py         # the paper's Table 1
     - ist/transfer.py
     - ist/runs.py
     - ist/methods.py
@@ -119,14 +118,10 @@ stages:
     - ist/authors.py
     - ist/params.py
     - ist/io.py
-    - ist/markdown.py
-    - ist/report.py
     - ist/pipeline.py
     - study/inputs
     - study/authors/inputs
     - data/authors/IcaNet.115.pt  # ist_published's skills
-    - study/runs                  # their episodes.tsv: the episodes begun before learning
-    - study/authors/runs
     params:
     - study/params.yaml:
       - envs
@@ -144,6 +139,34 @@ stages:
       - transfer.hidden_sizes
       - transfer.input_clip
       - transfer.skill_obs
+    outs:
+    - reports/study/untrained_seeds.csv:
+        cache: false
+  untrained:  # success before learning, pooled, and the paper's cells against the runs' episodes before learning
+    wdir: ..
+    cmd: python stages/study_untrained.py
+    deps:
+    - stages/study_untrained.py
+    - ist/study/before_learning.py
+    - ist/study/untrained.py      # the rollouts' file
+    - ist/study/plan.py
+    - ist/study/studies.py
+    - ist/study/tables.py         # the paper's Table 1
+    - ist/params.py
+    - ist/io.py
+    - ist/markdown.py
+    - ist/report.py
+    - ist/pipeline.py
+    - reports/study/untrained_seeds.csv
+    - study/runs                  # their episodes.tsv: the episodes begun before learning
+    - study/authors/runs
+    params:
+    - study/params.yaml:
+      - envs
+      - transfer.max_steps
+      - transfer.learning_starts
+    - study/authors/params.yaml:
+      - transfer.max_steps
     outs:
     - reports/study/untrained.csv:
         cache: false

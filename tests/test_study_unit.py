@@ -299,11 +299,11 @@ def test_the_studys_stages_read_its_units_and_dvc_status_is_quiet(unit_run, tmp_
     torch.manual_seed(0)
     save_skill_net(tmp / "data" / "skills" / "skills.pt", SkillNet(17, 3, 6, [16]))  # skills_alone holds them
     write_study_inputs(tmp)
-    # the untrained stage reads both studies' inputs and plays 17,100 episodes: tests/test_study_untrained.py
-    # tests it on its own
+    # the untrained stages read both studies' inputs and play 17,100 episodes: tests/test_study_untrained.py
+    # tests them on their own
     stages = yaml.safe_load((ROOT / "study" / "dvc.yaml").read_text())
-    assert "untrained" in stages["stages"]
-    del stages["stages"]["untrained"]
+    for name in ("untrained_rollouts", "untrained"):
+        del stages["stages"][name]
     (tmp / "study" / "dvc.yaml").write_text(yaml.safe_dump(stages, sort_keys=False))
     _run(["git", "init", "-q"], tmp)
     _run(["dvc", "init", "-q"], tmp)

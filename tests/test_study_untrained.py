@@ -10,11 +10,13 @@ from __future__ import annotations
 import copy
 
 import numpy as np
+import pandas as pd
 import pytest
 import torch
 
 from ist import envs, transfer
 from ist.params import ParamError, level_name
+from ist.study import before_learning as bl
 from ist.study import untrained as ut
 from ist.study.studies import STUDIES
 
@@ -145,27 +147,46 @@ def test_pooled_pools_the_seeds_of_a_policy_and_level():
             for s, k in enumerate([1, 2, 0])]
     rows.append({"policy": "random", "family": "hch", "level": "hch_d2.2_h0.3", "seed": None, "episodes": 100,
                  "successes": 4})
-    assert ut.pooled(rows) == [
+    assert bl.pooled(rows) == [
         {"policy": "pst", "family": "hch", "level": "hch_d2.2_h0.3", "episodes": 300, "success_rate": 0.01},
         {"policy": "random", "family": "hch", "level": "hch_d2.2_h0.3", "episodes": 100, "success_rate": 0.04}]
-    assert list(ut.pooled(rows)[0]) == list(ut.COLUMNS)
+    assert list(bl.pooled(rows)[0]) == list(bl.COLUMNS)
+
+
+def test_the_rollouts_file_keeps_every_seeds_counts_and_pools_to_the_committed_table(tmp_path):
+    rows = [{"policy": "pss", "family": "hca", "level": "hca_u8", "geometry": {"u": 8.0}, "seed": s, "episodes": 100,
+             "successes": k} for s, k in ((0, 3), (1, 0), (2, 7))]
+    rows.append({"policy": "random", "family": "hca", "level": "hca_u8", "geometry": {"u": 8.0}, "seed": None,
+                 "episodes": 100, "successes": 0})
+    ut.write_seeds(rows, tmp_path / "seeds.csv")
+    assert ut.read_seeds(tmp_path / "seeds.csv") == [{k: r[k] for k in ut.SEED_COLUMNS} for r in rows]
+    (tmp_path / "bad.csv").write_text("policy,level,successes\npss,hca_u8,3\n")
+    with pytest.raises(ValueError, match="untrained_rollouts"):
+        ut.read_seeds(tmp_path / "bad.csv")
+    # the committed rollouts (stage untrained_rollouts) pool to the committed table (stage untrained)
+    reports = STUDIES["first"].reports
+    committed = pd.read_csv(reports / "untrained.csv")
+    pooled = pd.DataFrame(bl.pooled(ut.read_seeds(reports / "untrained_seeds.csv")), columns=bl.COLUMNS)
+    assert len(committed) == 9 * 7 and list(committed["policy"]) == list(pooled["policy"])
+    assert (committed["episodes"] == pooled["episodes"]).all()
+    assert np.allclose(committed["success_rate"], pooled["success_rate"], rtol=1e-5, atol=0)
 
 
 def test_prelearning_episodes_are_those_begun_before_learning_starts():
-    assert ut.prelearning_episodes([500, 1000, 1500], 256) == 1  # only episode 0 (caps above 256)
-    assert ut.prelearning_episodes([107, 607], 256) == 2  # episode 0 succeeded at step 107
-    assert ut.prelearning_episodes([100, 200, 256, 700], 256) == 3  # episode 3 begins at step 256: learning on
-    assert ut.prelearning_episodes([], 256) == 0
+    assert bl.prelearning_episodes([500, 1000, 1500], 256) == 1  # only episode 0 (caps above 256)
+    assert bl.prelearning_episodes([107, 607], 256) == 2  # episode 0 succeeded at step 107
+    assert bl.prelearning_episodes([100, 200, 256, 700], 256) == 3  # episode 3 begins at step 256: learning on
+    assert bl.prelearning_episodes([], 256) == 0
     # a committed run: ist_published on HCH d=3.2 h=0.3, seed 0, succeeded in its first episode (step 107)
-    pre = ut.committed_prelearning([AUTHORS.runs / "alpha-auto" / "ist_published" / "hch"], 256)
+    pre = bl.committed_prelearning([AUTHORS.runs / "alpha-auto" / "ist_published" / "hch"], 256)
     assert pre[("ist_published", "hch_d3.2_h0.3")][0] == 2 and pre[("ist_published", "hch_d2.2_h0.3")] == [1, 1, 1]
 
 
 def test_the_chances_are_hand_computed():
-    assert ut.tail(0.5, 2, 1) == pytest.approx(0.75) and ut.tail(0.1, 3, 2) == pytest.approx(3 * 0.01 * 0.9 + 0.001)
-    assert ut.tail(0.3, 1, 0) == 1.0
-    assert ut.upper_bound(0, 300) == pytest.approx(1 - 0.05 ** (1 / 300))  # Clopper-Pearson at 0 successes
-    assert ut.upper_bound(3, 3) == 1.0
+    assert bl.tail(0.5, 2, 1) == pytest.approx(0.75) and bl.tail(0.1, 3, 2) == pytest.approx(3 * 0.01 * 0.9 + 0.001)
+    assert bl.tail(0.3, 1, 0) == 1.0
+    assert bl.upper_bound(0, 300) == pytest.approx(1 - 0.05 ** (1 / 300))  # Clopper-Pearson at 0 successes
+    assert bl.upper_bound(3, 3) == 1.0
 
 
 def test_a_paper_cell_needs_success_before_learning_where_it_allows_fewer_failures():
@@ -173,7 +194,7 @@ def test_a_paper_cell_needs_success_before_learning_where_it_allows_fewer_failur
     pre = {(m, lv): [1, 1, 2] for m in ("ist", "pst", "pss", "sac") for lv in levels}
     rates = [{"policy": p, "level": "hca_u8", "episodes": 300, "success_rate": 0.1}
              for p in ("ist_published", "ist", "pst", "pss", "sac")]
-    cells = {(c["method"], c["level"]): c for c in ut.paper_cells(pre, rates, levels)}
+    cells = {(c["method"], c["level"]): c for c in bl.paper_cells(pre, rates, levels)}
     assert len(cells) == 8
     ist = cells["ist", "hca_u8"]  # 100.0 %: no failure allowed, and every run begins 1 episode before learning
     assert (ist["allowed_failures"], ist["prelearning_min"], ist["prelearning_max"], ist["needs_success"]) == (0, 1, 2, True)
