@@ -8,7 +8,8 @@ writes into its reports
   reports/study/success_within.csv  per method x level: training episodes that succeeded within the shortest cap (500 steps; PSS's is 1,000)
   reports/study/table.md       Table 1's layout: alpha auto beside the paper, IST's differences, the alpha 0.5 arm, coverage
   reports/study/metrics.json   flat: <alpha>.<method>.<level>.{success_rate,ci_low,ci_high,mean_return,seeds,episodes}
-  reports/study/figures/       return_<alpha>_<family>.png (Fig. 7), success_<alpha>_<family>.png,
+  reports/study/figures/       return_<alpha>_<family>.png (Fig. 7), success_<alpha>_<family>.png (over env
+                               steps in a study with a step budget, study.steps; else over episodes),
                                ist_<level>.{png,gif} (Fig. 8, where the policy exists, on the study's skills
                                and key states' bound, study/inputs; only those not drawn before: the ones
                                there are kept, and with --no-frames none is drawn)
@@ -65,6 +66,7 @@ def main(st: Study = FIRST, frames: bool = True, n_boot: int = study.N_BOOT) -> 
     write_json(out / "metrics.json", study.flat_metrics(table))
 
     arm_alpha = params["study"]["arm_alpha"]  # None: a study with no temperature arm
+    x = "steps" if params["study"].get("steps") else "episodes"  # a step budget: its runs align in env steps
     with pipeline.output_dir(out / "figures") as fig:
         for alpha in ["auto"] + ([study.format_alpha(arm_alpha)] if arm_alpha is not None else []):
             shown = levels if alpha == "auto" else study.arm_only(levels, params["study"]["arm_levels"])
@@ -73,8 +75,8 @@ def main(st: Study = FIRST, frames: bool = True, n_boot: int = study.N_BOOT) -> 
                 if not fam_levels:  # a family with no arm level
                     continue
                 ret_png, succ_png = study.figure_files(alpha, fam)
-                study.plot_curves(runs, fam_levels, fig / ret_png, kind="return", alpha=alpha)
-                study.plot_curves(runs, fam_levels, fig / succ_png, kind="success", alpha=alpha)
+                study.plot_curves(runs, fam_levels, fig / ret_png, kind="return", alpha=alpha, x=x)
+                study.plot_curves(runs, fam_levels, fig / succ_png, kind="success", alpha=alpha, x=x)
         if frames:
             # only the frames not drawn before: a replay on another CPU would draw another episode
             notes = study.render_ist_frames(runs, params, fig, inputs_dir=st.inputs, keep_dir=out / "figures")

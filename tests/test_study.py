@@ -411,6 +411,28 @@ def test_figures_and_frames_skip(tmp_path, params):
     assert len(notes) == 3 and "policy.pt is missing" in notes[0] and "no IST run" in notes[1]
 
 
+def test_curves_on_env_steps_take_each_runs_last_finished_episode():
+    from ist.study.figures import on_env_steps
+
+    # run a: episodes of 100, 300, 100 steps (ends 100, 400, 500); run b: 50, 50, 400, 100 (ends 50, 100, 500, 600)
+    a, b = np.array([0.0, 1.0, 0.5]), np.array([2.0, 3.0, 4.0, 5.0])
+    grid, rows = on_env_steps([a, b], [np.cumsum([100, 300, 100]), np.cumsum([50, 50, 400, 100])], points=5)
+    assert np.array_equal(grid, [100, 200, 300, 400, 500])  # from the latest first end to the earliest last end
+    assert np.array_equal(rows[0], [0.0, 0.0, 0.0, 1.0, 0.5]) and np.array_equal(rows[1], [3.0, 3.0, 3.0, 3.0, 4.0])
+    with pytest.raises(ValueError, match="curves for"):
+        on_env_steps([a], [])
+
+
+def test_a_step_budget_draws_the_curves_over_env_steps(tmp_path, params):
+    runs = study.load_runs(fake_root(tmp_path / "runs"))
+    hch = study.study_levels(params, ["hch"])
+    png = study.plot_curves(runs, hch, tmp_path / "steps.png", kind="success", x="steps")
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert png.read_bytes() != study.plot_curves(runs, hch, tmp_path / "ep.png", kind="success").read_bytes()
+    with pytest.raises(ValueError, match="x must be episodes or steps"):
+        study.plot_curves(runs, hch, tmp_path / "x.png", x="time")
+
+
 def test_fig8_frames_of_a_tiny_ist_policy(tmp_path, params):
     """Fig. 8 as the stage draws it, on a tiny skill network and an untrained policy (20-step episodes)."""
     import torch

@@ -26,11 +26,33 @@ def _save(fig, path: str | Path) -> Path:
         plt.close(fig)
 
 
+def on_env_steps(curves: Sequence[np.ndarray], ends: Sequence[np.ndarray], points: int = 200
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """Per-episode curves on a common axis of env steps: (grid, one row a curve).
+
+    ``ends[i]`` holds the env step at which each of curve ``i``'s episodes ended (the cumulative sum of
+    its lengths). At a grid step each curve takes the value of its last episode ended by then; the grid
+    runs in ``points`` even steps from the latest first episode's end to the earliest last one's, so
+    every curve has a value everywhere on it.
+    """
+    if not curves or len(curves) != len(ends):
+        raise ValueError(f"on_env_steps: {len(curves)} curves for {len(ends)} episode ends")
+    lo, hi = max(float(e[0]) for e in ends), min(float(e[-1]) for e in ends)
+    grid = np.linspace(lo, hi, points) if hi > lo else np.array([hi])
+    rows = [np.asarray(c, dtype=float)[np.searchsorted(np.asarray(e), grid, side="right") - 1]
+            for c, e in zip(curves, ends, strict=True)]
+    return grid, np.stack(rows)
+
+
 def _band_panels(series: Mapping[str, Mapping[str, list[np.ndarray]]], levels: Sequence[Level], path: str | Path,
-                 title: str, ylabel: str, window: int, ylim: tuple[float, float] | None = None) -> Path:
+                 title: str, ylabel: str, window: int, ylim: tuple[float, float] | None = None,
+                 ends: Mapping[str, Mapping[str, list[np.ndarray]]] | None = None) -> Path:
     """Panels (one a level) of one line a method: the mean over seeds of the smoothed curves, band = ± s.e.
 
-    One legend for the figure (a per-axes legend at ``loc="best"`` costs seconds of layout search).
+    ``ends`` (each curve's episodes' end steps, keyed as ``series``): the x axis is env steps
+    (:func:`on_env_steps`), as a study with a step budget counts them; else the training episode, every
+    seed cut to the shortest. One legend for the figure (a per-axes legend at ``loc="best"`` costs seconds
+    of layout search).
     """
     fig, axes = plt.subplots(1, len(levels), figsize=(4.6 * len(levels), 3.4), squeeze=False)
     handles: dict[str, Any] = {}
@@ -38,12 +60,17 @@ def _band_panels(series: Mapping[str, Mapping[str, list[np.ndarray]]], levels: S
     for ax, lv in zip(axes[0], levels, strict=True):
         n_seeds = []
         for method in sorted(series, key=_method_key):
-            curves = [smooth(c, window) for c in series[method].get(lv.name, []) if len(c)]
+            raw = series[method].get(lv.name, [])
+            kept = [i for i, c in enumerate(raw) if len(c)]
+            curves = [smooth(raw[i], window) for i in kept]
             if not curves:
                 continue
-            n = min(len(c) for c in curves)
-            stack = np.stack([c[:n] for c in curves])
-            x = np.arange(1, n + 1)
+            if ends is not None:
+                x, stack = on_env_steps(curves, [ends[method][lv.name][i] for i in kept])
+            else:
+                n = min(len(c) for c in curves)
+                stack = np.stack([c[:n] for c in curves])
+                x = np.arange(1, n + 1)
             mean = stack.mean(0)
             line, = ax.plot(x, mean, color=colors[method], lw=1.3)
             if len(curves) > 1:
@@ -53,7 +80,7 @@ def _band_panels(series: Mapping[str, Mapping[str, list[np.ndarray]]], levels: S
             n_seeds.append(len(curves))
         seeds = "" if not n_seeds else (f", {n_seeds[0]} seeds" if len(set(n_seeds)) == 1
                                         else f", {min(n_seeds)}-{max(n_seeds)} seeds")
-        ax.set(xlabel="training episode", ylabel=ylabel,
+        ax.set(xlabel="env steps" if ends is not None else "training episode", ylabel=ylabel,
                title=f"{FAMILY_LABELS.get(lv.family, lv.family)} {lv.label}{seeds}")
         if ylim is not None:
             ax.set_ylim(*ylim)
@@ -82,21 +109,30 @@ CURVES: dict[str, tuple[str, str, int, tuple[float, float] | None, str]] = {
 
 
 def plot_curves(runs: Iterable[Run], levels: Sequence[Level], path: str | Path, *, kind: str = "return",
-                alpha: str = "auto", window: int | None = None, note: str = "") -> Path:
-    """One family's panels (one a level) of ``kind`` per training episode, each method's mean over seeds ± s.e.
+                alpha: str = "auto", window: int | None = None, note: str = "", x: str = "episodes") -> Path:
+    """One family's panels (one a level) of ``kind`` over training, each method's mean over seeds ± s.e.
 
     ``kind="return"``: Fig. 7, the return (trailing mean over ``window``, default 10);
     ``kind="success"``: the success rate over training (trailing ``window`` episodes, default 20).
+    ``x="episodes"``: per training episode; ``x="steps"``: per env step, for a study whose budget is in env
+    steps (``study.steps``), where a method whose episodes end early plays more of them.
     ``note`` leads the title's words (``1,000 training episodes a run``).
     """
     if kind not in CURVES:
         raise ValueError(f"kind must be one of {', '.join(CURVES)}, got {kind!r}")
+    if x not in ("episodes", "steps"):
+        raise ValueError(f"x must be episodes or steps, got {x!r}")
     attr, ylabel, default_window, ylim, words = CURVES[kind]
     window = default_window if window is None else window
     fam = FAMILY_LABELS.get(levels[0].family, levels[0].family) if levels else ""
+    runs = list(runs)
+    ends = None
+    if x == "steps":
+        ends = {m: {lv: [np.cumsum(c) for c in cs] for lv, cs in by.items()}
+                for m, by in _by_method_level(runs, format_alpha(alpha), "lengths").items()}
     return _band_panels(_by_method_level(runs, format_alpha(alpha), attr), levels, path,
                         f"{fam}, alpha {format_alpha(alpha)}: {note + '; ' if note else ''}{words.format(w=window)}; "
-                        "line = mean over seeds, band = ± standard error)", ylabel, window, ylim=ylim)
+                        "line = mean over seeds, band = ± standard error)", ylabel, window, ylim=ylim, ends=ends)
 
 
 def figure_files(alpha: str, family: str) -> tuple[str, str]:
