@@ -88,7 +88,7 @@ def main(st: Study = FIRST, frames: bool = True, n_boot: int = study.N_BOOT) -> 
     print(f"study: {present} runs in {root}, {len(table)} table rows")
     for n in notes:
         print(f"  Fig. 8 {n}")
-    print(study.table_markdown(table, levels))
+    print(study.table_markdown(table, levels, methods=_layout(params).get("methods", study.METHODS)))
 
 
 def cli(argv: list[str] | None = None) -> None:
