@@ -26,14 +26,12 @@ from ist.study.studies import FIRST, get
 
 
 def main() -> None:
-    seeds_csv = FIRST.reports / "untrained_seeds.csv"
-    if not seeds_csv.exists():
-        raise FileNotFoundError(f"{seeds_csv} is missing: run dvc repro study/dvc.yaml:untrained_rollouts")
-    rows = ut.read_seeds(seeds_csv)
-    given = {name: get(name).load_params() for name in ("first", "authors")}
+    rows = ut.read_seeds(pipeline.require(FIRST.reports / "untrained_seeds.csv", "study/dvc.yaml:untrained_rollouts"))
+    studies = {name: get(name) for name in ("first", "authors")}
+    given = {name: st.load_params() for name, st in studies.items()}
     tp = given["first"]["transfer"]
     levels = plan.study_levels(given["first"], FAMILIES)
-    pre = bl.committed_prelearning([FIRST.runs, get("authors").runs], int(tp["learning_starts"]))
+    pre = bl.committed_prelearning([st.runs for st in studies.values()], int(tp["learning_starts"]))
     rates = bl.pooled(rows)
     cells = bl.paper_cells(pre, rates, [lv.name for lv in levels])
     labels = {lv.name: f"{FAMILY_LABELS[lv.family]} {level_label(dict(lv.geometry))}" for lv in levels}
