@@ -356,7 +356,7 @@ def test_ist_study_front_redraws_the_readmes_blocks_byte_for_byte():
     from ist.study import beside
     from ist.study.studies import STUDIES
 
-    blocks = beside.front_blocks(STUDIES["authors"], STUDIES["first"])
+    blocks = beside.front_blocks(STUDIES["authors"], STUDIES["first"], STUDIES["walker2d"])
     assert set(blocks) == set(beside.FRONT_BLOCKS)
     text = README.read_text()
     assert beside.redraw(text, blocks) == text
@@ -380,7 +380,33 @@ def test_ist_study_front_puts_back_a_changed_block_and_names_a_missing_one(tmp_p
     assert beside.front(readme) == 0 and readme.read_text() == text  # redrawn in place
     readme.write_text(text.replace("<!-- /authors-figure -->", ""))
     with pytest.raises(ParamError, match="authors-figure"):
-        beside.front(readme, studies=(STUDIES["authors"], STUDIES["first"]))
+        beside.front(readme, studies=(STUDIES["authors"], STUDIES["first"], STUDIES["walker2d"]))
+
+
+def test_the_second_bodys_line_gives_each_run_method_its_cells_and_names_the_rest():
+    """body_front: the methods in ``by_level``'s order with a cell per level (``not run yet`` where one level is
+    missing), then the methods without a run; the budget in env steps where the study counts steps."""
+    import pandas as pd
+
+    from ist.study.beside import body_front
+    from ist.study.plan import Level
+
+    levels = [Level("hch", f"hch_d2.2_h{h}", {"d": 2.2, "h": h}) for h in (0.1, 0.2)]
+    rows = [("sac", "hch_d2.2_h0.1", 0.305, 0.182, 0.404), ("sac", "hch_d2.2_h0.2", 0.084, 0.032, 0.125),
+            ("bias", "hch_d2.2_h0.1", 0.5, 0.25, 0.75)]
+    table = pd.DataFrame(rows, columns=["method", "level", "success_rate", "ci_low", "ci_high"])
+    params = {"body": "walker2d", "study": {"seeds": [0, 1, 2], "steps": 120000, "episodes": 100000,
+                                            "by_level": ["ist", "pst", "pss", "sac", "bias"]}}
+    line = body_front(table, levels, params, Path("reports/study/walker2d"))
+    assert line.startswith("**On a second body, Walker2d**, HCH d=2.2 h=0.1 and HCH d=2.2 h=0.2, 3 seeds × "
+                           "120,000 env steps a run ([table](reports/study/walker2d/table.md), ")
+    assert line.endswith("[results](docs/results.md#a-second-body)), success in % of the episodes each run "
+                         "finished: SAC 30.5 [18.2, 40.4] and 8.4 [3.2, 12.5]; bias alone 50.0 [25.0, 75.0] and "
+                         "not run yet; not run yet: IST, PST, PSS.\n")
+    params["study"]["steps"] = None
+    empty = body_front(table.iloc[:0], levels, params, Path("r"))
+    assert "100,000 episodes a run" in empty
+    assert empty.endswith("finished: not run yet: IST, PST, PSS, SAC, bias alone.\n")
 
 
 def test_the_rate_grid_colours_each_cell_by_its_rate_in_its_column(tmp_path: Path):

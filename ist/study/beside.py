@@ -13,9 +13,9 @@ what the first study trained on ours; methods that use no skills are shown from 
 * ``figures/table1.png``: the README's figure, every cell of the paper's Table 1, theirs and ours
   (:func:`front_figure`).
 
-The README's generated blocks (:data:`FRONT_BLOCKS`: the figure with its caption, and
-:func:`front_table`) are drawn from the committed ``table.csv`` files by :func:`front`
-(``ist study front``; ``--check`` compares without writing).
+The README's generated blocks (:data:`FRONT_BLOCKS`: the figure with its caption, :func:`front_table`,
+and the Walker2d study's line, :func:`body_front`) are drawn from the committed ``table.csv`` files by
+:func:`front` (``ist study front``; ``--check`` compares without writing).
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ import pandas as pd
 from ist.io import write_text
 from ist.markdown import markdown_table
 from ist.params import FAMILIES, ParamError
-from ist.report import FAMILY_LABELS
+from ist.report import FAMILY_LABELS, METHOD_LABELS
 from ist.study.load import Run, load_runs
 from ist.study.plan import Level, budget_dir, study_levels
 from ist.study.studies import Study, get
@@ -260,20 +260,47 @@ def _except_budget(params: Mapping[str, Any]) -> str:
     return f", except the rows at {' and '.join(f'{e:,}' for e in budgets)} episodes" if budgets else ""
 
 
+def body_front(table: pd.DataFrame, levels: Sequence[Level], params: Mapping[str, Any], reports: Path) -> str:
+    """The README's line on a second body's study: each method's cells over its levels, in the study's ``by_level``
+    order (IST first), then the methods with no committed run yet.
+
+    ``table`` is that study's ``table.csv``; its runs count the episodes they finished within ``study.steps``.
+    """
+    s = params["study"]
+    cells = {(r.method, r.level): cell_text(r.success_rate, r.ci_low, r.ci_high) for r in table.itertuples(index=False)}
+    run = [m for m in s["by_level"] if any((m, lv.name) in cells for lv in levels)]
+    pending = [METHOD_LABELS.get(m, m) for m in s["by_level"] if m not in run]
+    where = " and ".join(f"{FAMILY_LABELS.get(lv.family, lv.family)} {lv.label}" for lv in levels)
+    budget = f"{s['steps']:,} env steps a run" if s.get("steps") else f"{s['episodes']:,} episodes a run"
+    rates = "; ".join(f"{METHOD_LABELS.get(m, m)} " + " and ".join(cells.get((m, lv.name), MISSING_CELL)
+                                                                    for lv in levels) for m in run)
+    return (f"**On a second body, {BODY_LABELS.get(params['body'], params['body'])}**, {where}, {len(s['seeds'])} "
+            f"seeds × {budget} ([table]({(reports / 'table.md').as_posix()}), "
+            f"[results](docs/results.md#a-second-body)), success in % of the episodes each run finished: "
+            + "; ".join(([rates] if rates else []) + ([f"not run yet: {', '.join(pending)}"] if pending else []))
+            + ".\n")
+
+
+#: The bodies' names on the README's front (``body`` in params).
+BODY_LABELS = {"halfcheetah": "HalfCheetah", "walker2d": "Walker2d"}
+
 #: The README's generated blocks, each between ``<!-- name -->`` and ``<!-- /name -->``.
-FRONT_BLOCKS = ("authors-figure", "authors-front")
+FRONT_BLOCKS = ("authors-figure", "authors-front", "walker2d-front")
 
 
-def front_blocks(st: Study, first: Study) -> dict[str, str]:
-    """Each of :data:`FRONT_BLOCKS`' text from the committed tables of ``st`` and ``first``: the figure's image
-    and caption, and :func:`front_table`."""
+def front_blocks(st: Study, first: Study, body: Study) -> dict[str, str]:
+    """Each of :data:`FRONT_BLOCKS`' text from the committed tables of ``st``, ``first`` and ``body`` (the second
+    body's study): the figure's image and caption, :func:`front_table` and :func:`body_front`."""
     grid, budget, first_table, levels, params = _committed(st, first)
     s = params["study"]
     figure = (f"![Table 1 three ways: the paper's, on the authors' published skills and on ours, one row a method "
               f"and its skills, one column a level]({(st.reports / 'figures' / FRONT_FIGURE).as_posix()})\n\n"
               f"*{len(s['seeds'])} seeds × {s['episodes']} episodes a cell, 95 % bootstrap intervals; the paper's "
               f"cells are at {PAPER_EPISODES:,} episodes, so compare in order, not in level{_except_budget(params)}.*\n")
-    return {"authors-figure": figure, "authors-front": front_table(grid, budget, first_table, levels)}
+    body_params = body.load_params()
+    body_table = pd.read_csv(body.reports / "table.csv", dtype={"alpha": str})
+    return {"authors-figure": figure, "authors-front": front_table(grid, budget, first_table, levels),
+            "walker2d-front": body_front(body_table, study_levels(body_params), body_params, body.reports)}
 
 
 def redraw(text: str, blocks: Mapping[str, str]) -> str:
@@ -288,18 +315,19 @@ def redraw(text: str, blocks: Mapping[str, str]) -> str:
     return text
 
 
-def front(readme: str | Path = "README.md", check: bool = False, studies: tuple[Study, Study] | None = None) -> int:
+def front(readme: str | Path = "README.md", check: bool = False,
+          studies: tuple[Study, Study, Study] | None = None) -> int:
     """``ist study front``: redraw the README's generated blocks from the committed tables, in place.
 
     With ``check`` nothing is written: exit status 1 and a diff where the README's blocks differ, else 0.
     A missing README or block marker is a :class:`ParamError`.
     """
-    st, first = studies or (get("authors"), get("first"))
+    st, first, body = studies or (get("authors"), get("first"), get("walker2d"))
     readme = Path(readme)
     if not readme.is_file():
         raise ParamError(f"--readme: no such file {readme}")
     text = readme.read_text()
-    new = redraw(text, front_blocks(st, first))
+    new = redraw(text, front_blocks(st, first, body))
     if new == text:
         print(f"{readme}: its generated blocks ({', '.join(FRONT_BLOCKS)}) are current")
         return 0
