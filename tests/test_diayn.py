@@ -218,3 +218,31 @@ def test_a_checkpoint_is_keyed_by_what_trains_not_by_how_far():
     assert resume_key(pre) == resume_key({**pre, "steps": 600_000, "milestones": [100_000, 400_000]})
     assert resume_key(pre) != resume_key({**pre, "alpha": 0.2})
     assert resume_key(pre) != resume_key({**pre, "healthy_reward": 0.0})
+
+
+def test_the_headroom_benchmark_pays_a_sure_discriminator_log_z_and_counts_a_fall():
+    """benchmarks/diayn_headroom.py: a discriminator sure of skill 0 pays it log |Z| at every state (share 1)
+    and the other skills about -100 (the logit gap); the walker that falls early plays fewer steps."""
+    import math
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    from diayn_headroom import skill_rewards
+
+    from ist.diayn import make_source_env
+
+    def sure_of_zero(obs: torch.Tensor) -> torch.Tensor:
+        logits = torch.zeros(len(obs), 3)
+        logits[:, 0] = 100.0
+        return logits
+
+    still = lambda o, det: np.zeros(6)  # noqa: E731
+    rows = skill_rewards(lambda: make_source_env(30), still, sure_of_zero, 3, 2, seed=0, deterministic=True)
+    assert [r["skill"] for r in rows] == [0, 1, 2] and all(r["steps"] == 30 for r in rows)
+    assert rows[0]["reward"] == pytest.approx(math.log(3), abs=1e-6) and rows[0]["share"] == pytest.approx(1.0)
+    assert rows[1]["reward"] == pytest.approx(math.log(3) - 100.0, abs=1e-3)
+    fall = lambda o, det: np.full(6, -1.0)  # noqa: E731  (every joint flexed: the walker drops)
+    walker = skill_rewards(lambda: make_source_env(1000, "walker2d"), fall, sure_of_zero, 3, 1, seed=0,
+                           deterministic=True)
+    assert all(r["steps"] < 1000 for r in walker)
