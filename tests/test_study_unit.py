@@ -14,6 +14,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pandas as pd
 import pytest
 import torch
 import yaml
@@ -313,7 +314,7 @@ def test_the_studys_stages_read_its_units_and_dvc_status_is_quiet(unit_run, tmp_
     status = _run(["dvc", "status", "study/dvc.yaml"], tmp)
     assert status.stdout.strip() == "Data and pipelines are up to date." and status.stderr == ""
     lock = yaml.safe_load((tmp / "study" / "dvc.lock").read_text())["stages"]
-    assert sorted(lock) == ["level", "skills_alone", "tables"]
+    assert sorted(lock) == ["level", "shared", "skills_alone", "tables"]
     assert lock["tables"]["params"] == {"study/params.yaml": {
         "study": STUDY, "envs": STUDY_PARAMS["envs"], "transfer.max_steps": 30, "transfer.eval_episodes": 1,
         "transfer.input_clip": 5.0, "transfer.skill_obs": "terrain"}}  # the study's own params file (wdir: ..)
@@ -321,6 +322,8 @@ def test_the_studys_stages_read_its_units_and_dvc_status_is_quiet(unit_run, tmp_
     assert runs["md5"] == dvc_dir_md5(tmp / "study" / "runs") and runs["nfiles"] == 6 * 4 + 1
     assert not any(d["path"].startswith(("data/", "params.yaml")) for s in lock.values() for d in s["deps"])
     assert (tmp / "reports" / "study" / "table.md").exists() and (tmp / "reports" / "study" / "skills_alone.md").exists()
+    shared = pd.read_csv(tmp / "reports" / "study" / "shared.csv")  # one row a committed run, each played
+    assert len(shared) == 6 and set(shared["method"]) == {"pst"} and (shared["shared"] <= 1.0).all()
     p = yaml.safe_load((tmp / "params.yaml").read_text())  # an experiment on the default pipeline's params
     p["transfer"]["max_steps"], p["transfer"]["eval_episodes"] = 20, 3
     (tmp / "params.yaml").write_text(yaml.safe_dump(p))
@@ -331,7 +334,7 @@ def test_the_studys_stages_read_its_units_and_dvc_status_is_quiet(unit_run, tmp_
     # dvc repro's default target, dvc.yaml, holds no study stage; the study's are found only below study/
     assert not [s for s in _run(["dvc", "stage", "list", "--name-only"], tmp).stdout.split() if "study" in s]
     assert sorted(_run(["dvc", "stage", "list", "--name-only", "study/dvc.yaml"], tmp).stdout.split()) == [
-        "study/dvc.yaml:level", "study/dvc.yaml:skills_alone", "study/dvc.yaml:tables"]
+        "study/dvc.yaml:level", "study/dvc.yaml:shared", "study/dvc.yaml:skills_alone", "study/dvc.yaml:tables"]
 
 
 def test_ist_study_inputs_writes_the_skills_primitive_skills_and_bound_once(tmp_path, monkeypatch):

@@ -88,3 +88,35 @@ stages:
         cache: false
     - reports/study/authors/aggregate.md:
         cache: false
+  shared:  # how much of each final policy's control is one action on every joint (ist/study/shared.py)
+    wdir: ../..
+    cmd: python stages/study_shared.py --study authors
+    deps:
+    - stages/study_shared.py
+    - ist/study/shared.py
+    - ist/study/load.py
+    - ist/study/inputs.py
+    - ist/study/plan.py
+    - ist/study/studies.py
+    - ist/transfer.py
+    - ist/authors.py
+    - ist/envs.py
+    - ist/source.py
+    - ist/bodies.py
+    - ist/distill.py
+    - ist/diayn.py
+    - ist/sac
+    - ist/markdown.py
+    - study/authors/runs
+    - study/authors/inputs
+    params:
+    - study/authors/params.yaml:
+      - envs
+      - transfer.max_steps
+      - transfer.input_clip
+      - transfer.skill_obs
+    outs:
+    - reports/study/authors/shared.csv:
+        cache: false
+    - reports/study/authors/shared.md:
+        cache: false

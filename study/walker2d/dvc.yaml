@@ -67,3 +67,36 @@ stages:
         cache: false
     - reports/study/walker2d/skills_alone.md:
         cache: false
+  shared:  # how much of each final policy's control is one action on every joint (ist/study/shared.py)
+    wdir: ../..
+    cmd: python stages/study_shared.py --study walker2d
+    deps:
+    - stages/study_shared.py
+    - ist/study/shared.py
+    - ist/study/load.py
+    - ist/study/inputs.py
+    - ist/study/plan.py
+    - ist/study/studies.py
+    - ist/transfer.py
+    - ist/authors.py
+    - ist/envs.py
+    - ist/source.py
+    - ist/bodies.py
+    - ist/distill.py
+    - ist/diayn.py
+    - ist/sac
+    - ist/markdown.py
+    - study/walker2d/runs
+    - study/walker2d/inputs
+    params:
+    - study/walker2d/params.yaml:
+      - body
+      - envs
+      - transfer.max_steps
+      - transfer.input_clip
+      - transfer.skill_obs
+    outs:
+    - reports/study/walker2d/shared.csv:
+        cache: false
+    - reports/study/walker2d/shared.md:
+        cache: false
