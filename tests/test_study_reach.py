@@ -104,3 +104,22 @@ def test_the_rollout_runs_at_its_runs_thread_count_whatever_the_callers():
             rows.append(reach.policy_reach(run, load(), inputs_dir=STUDY.inputs))
             assert torch.get_num_threads() == n  # the caller's count is restored
     assert rows[0] == rows[1]
+
+
+def test_a_walker_policy_is_played_on_walker2d_and_refused_on_the_cheetah():
+    """The Walker2d study's SAC, seed 0 on h=0.1 (its final policy passed 5 of 5 evaluation episodes): played on
+    its own body it crosses the line, its rise measured from Walker2d's 1.25 m start; the cheetah's params name
+    the body that does not match."""
+    from ist.bodies import BodyMismatch
+    from ist.study.studies import STUDIES
+
+    walker = STUDIES["walker2d"].under(ROOT)
+    runs = [r for r in load_runs(walker.runs) if (r.method, r.level, r.seed) == ("sac", "hch_d2.2_h0.1", 0)]
+    if not runs:
+        pytest.skip("the Walker2d study's sac run is not committed")
+    params = walker.load_params()
+    row = reach.policy_reach(runs[0], params, inputs_dir=walker.inputs)
+    assert row["success"] is True and row["max_x"] > 2.2 and row["steps"] < 1000
+    assert -1.25 < row["max_rise"] < 0.5  # above the start, not the 1.25 m height itself
+    with pytest.raises(BodyMismatch, match="walker2d"):
+        reach.policy_reach(runs[0], {**params, "body": "halfcheetah"}, inputs_dir=walker.inputs)

@@ -3,8 +3,8 @@
 A run's success rate says only whether it crossed the line. This rolls out each run's final policy
 (``policy.pt``) for one episode as it is evaluated (deterministic actions, the skills' actions
 sampled: stages/tables.py), on the study's skills and key states' bound (ist.study.inputs), and
-records the torso's largest x and largest height (``qpos[1]``, above its initial 0.7 m: what HCA's
-success rule reads) and the share of its steps spent flipped (torso pitch outside ist.envs'
+records the torso's largest x and largest rise (its height above its start, 0.7 m on HalfCheetah, from
+``qpos[1]``: what HCA's success rule reads) and the share of its steps spent flipped (torso pitch outside ist.envs'
 ``PITCH_RANGE``: a flipped cheetah past the line does not succeed), beside where the
 level's obstacle begins and where success lies, in metres. The episode lasts the run's cap and
 stops at success, as in training.
@@ -52,28 +52,32 @@ def policy_reach(run: Run, params: Mapping[str, Any], *, inputs_dir: str | Path 
 
     ``params``: the study's; the skills are the study's (``inputs_dir``, its primitive skills in
     ``inputs_dir``/diayn unless ``diayn_dir`` says otherwise)."""
-    from ist import envs, executor, transfer
+    from ist import executor, transfer
+    from ist.bodies import DEFAULT_BODY, get_body
     from ist.runs import STUDY_DIAYN
     from ist.study.inputs import bound
     from ist.study.plan import episode_cap
 
     tp = params["transfer"]
+    body = get_body(params.get("body", DEFAULT_BODY))
     diayn_dir = Path(inputs_dir) / STUDY_DIAYN if diayn_dir is None else diayn_dir
-    agent, _ = transfer.load_policy(run.path / "policy.pt")
+    agent, _ = transfer.load_policy(run.path / "policy.pt", body=body.name)
     cap = run.max_steps or episode_cap(tp, run.method)
     env = transfer.make_method_env(run.method, run.family, dict(run.geometry), cap,
                                    inputs=None if run.method == "sac" else bound(inputs_dir, tp["input_clip"]),
-                                   skills_dir=inputs_dir, diayn_dir=diayn_dir, skill_obs=tp["skill_obs"])
+                                   skills_dir=inputs_dir, diayn_dir=diayn_dir, skill_obs=tp["skill_obs"],
+                                   body=body.name)
     obs, _ = env.reset(seed=seed)
     data = env.unwrapped.data
-    xs, rises, success, steps, flipped = [float(data.qpos[0])], [float(data.qpos[1])], False, 0, 0
+    low, high = body.pitch_range
+    xs, rises, success, steps, flipped = [float(data.qpos[0])], [body.rise(float(data.qpos[1]))], False, 0, 0
     with executor.torch_threads(run.threads):
         while True:
             obs, _, terminated, truncated, info = env.step(agent.act(obs, deterministic=True))
             steps += 1
             xs.append(float(data.qpos[0]))
-            rises.append(float(data.qpos[1]))
-            flipped += not envs.PITCH_RANGE[0] < float(data.qpos[2]) < envs.PITCH_RANGE[1]
+            rises.append(body.rise(float(data.qpos[1])))
+            flipped += not low < float(data.qpos[2]) < high
             success = success or bool(info["success"])
             if terminated or truncated:
                 break
@@ -128,8 +132,9 @@ def write_reach(study: Study = FIRST, families: Sequence[str] | None = None) -> 
     ``families``: only these (the other families' rows already in reach.csv are kept)."""
     import pandas as pd
 
+    from ist.bodies import DEFAULT_BODY, get_body
     from ist.io import write_text
-    from ist.params import FAMILIES, METHODS, ParamError
+    from ist.params import ALL_METHODS, FAMILIES, ParamError
     from ist.report import FAMILY_LABELS, level_label
     from ist.study import inputs
     from ist.study.load import load_runs
@@ -147,12 +152,13 @@ def write_reach(study: Study = FIRST, families: Sequence[str] | None = None) -> 
         rows = old[~old.family.isin(families)].to_dict("records") + rows
     levels = study_levels(params)  # Table 1's order
     order = {lv.name: i for i, lv in enumerate(levels)}
-    methods = {m: i for i, m in enumerate(METHODS)}
+    methods = {m: i for i, m in enumerate(ALL_METHODS)}
     rows.sort(key=lambda r: (order[r["level"]], r["alpha"], methods[r["method"]], r["seed"]))
     labels = {lv.name: f"{FAMILY_LABELS[lv.family]} {level_label(lv.geometry)}" for lv in levels}
     write_text(csv, pd.DataFrame(rows, columns=COLUMNS).to_csv(index=False, float_format="%.4g"))
+    start = get_body(params.get("body", DEFAULT_BODY)).torso_start_z
     write_text(md, "Final policies, one deterministic episode each: the torso's largest x (and its largest height "
-                   "above its initial 0.7 m), mean over seeds, then how many of those episodes succeeded, and the share "
+                   f"above its initial {start:g} m), mean over seeds, then how many of those episodes succeeded, and the share "
                    "of their steps with the torso flipped (never a success) where it is 1 % or more.\n\n"
                + reach_markdown(rows, labels))
     print(md.read_text())
