@@ -178,6 +178,7 @@ stages:
     deps:
     - stages/study_shared.py
     - ist/study/shared.py
+    - ist/study/replay.py
     - ist/study/load.py
     - ist/study/inputs.py
     - ist/study/plan.py

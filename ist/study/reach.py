@@ -9,10 +9,9 @@ records the torso's largest x and largest rise (its height above its start, 0.7 
 level's obstacle begins and where success lies, in metres. The episode lasts the run's cap and
 stops at success, as in training.
 
-The rollout runs at the torch thread count its run trained at (``Run.threads``), whatever
-the caller's: another count rounds the policy's and skills' matmuls
-differently, and the cheetah's dynamics grow that into another episode (PST's HCU h=0.25 seed 2
-crosses the line at 1 thread, its units' count, and stops at 1.3 m at 2 on a 2-core EPYC).
+The episode is ist.study.replay's: at the torch thread count its run trained at, since another count
+grows its rounding into another episode (PST's HCU h=0.25 seed 2 crosses the line at 1 thread, its
+units' count, and stops at 1.3 m at 2 on a 2-core EPYC).
 """
 
 from __future__ import annotations
@@ -52,36 +51,19 @@ def policy_reach(run: Run, params: Mapping[str, Any], *, inputs_dir: str | Path 
 
     ``params``: the study's; the skills are the study's (``inputs_dir``, its primitive skills in
     ``inputs_dir``/diayn unless ``diayn_dir`` says otherwise)."""
-    from ist import executor, transfer
     from ist.bodies import DEFAULT_BODY, get_body
-    from ist.runs import STUDY_DIAYN
-    from ist.study.inputs import bound
-    from ist.study.plan import episode_cap
+    from ist.study.replay import final_policy_steps
 
-    tp = params["transfer"]
     body = get_body(params.get("body", DEFAULT_BODY))
-    diayn_dir = Path(inputs_dir) / STUDY_DIAYN if diayn_dir is None else diayn_dir
-    agent, _ = transfer.load_policy(run.path / "policy.pt", body=body.name)
-    cap = run.max_steps or episode_cap(tp, run.method)
-    env = transfer.make_method_env(run.method, run.family, dict(run.geometry), cap,
-                                   inputs=None if run.method == "sac" else bound(inputs_dir, tp["input_clip"]),
-                                   skills_dir=inputs_dir, diayn_dir=diayn_dir, skill_obs=tp["skill_obs"],
-                                   body=body.name)
-    obs, _ = env.reset(seed=seed)
-    data = env.unwrapped.data
     low, high = body.pitch_range
-    xs, rises, success, steps, flipped = [float(data.qpos[0])], [body.rise(float(data.qpos[1]))], False, 0, 0
-    with executor.torch_threads(run.threads):
-        while True:
-            obs, _, terminated, truncated, info = env.step(agent.act(obs, deterministic=True))
-            steps += 1
-            xs.append(float(data.qpos[0]))
-            rises.append(body.rise(float(data.qpos[1])))
+    xs, rises, success, flipped = [], [], False, 0
+    for data, info in final_policy_steps(run, params, inputs_dir=inputs_dir, diayn_dir=diayn_dir, seed=seed):
+        xs.append(float(data.qpos[0]))
+        rises.append(body.rise(float(data.qpos[1])))
+        if info is not None:  # a step (the reset's state counts for x and rise only)
             flipped += not low < float(data.qpos[2]) < high
             success = success or bool(info["success"])
-            if terminated or truncated:
-                break
-    env.close()
+    steps = len(xs) - 1
     obstacle_x, goal = obstacle(run.family, run.geometry)
     return {"method": run.method, "alpha": run.alpha, "family": run.family, "level": run.level, "seed": run.seed,
             "success": success, "final_x": xs[-1], "max_x": max(xs), "max_rise": max(rises), "flipped": flipped / steps, "steps": steps,

@@ -14,7 +14,7 @@ are driven apart (about 1/n for joints driven independently around 0). Beside it
 mean |u| over steps and joints (how hard the body is driven).
 
 The stage ``shared`` of each study's dvc.yaml (``stages/study_shared.py --study S``) writes ``shared.csv``
-(:data:`COLUMNS`) and ``shared.md`` into the study's reports. The episode runs at the run's own torch thread count, as ist.study.reach's does.
+(:data:`COLUMNS`) and ``shared.md`` into the study's reports. The episode is ist.study.replay's, as ist.study.reach's is.
 """
 
 from __future__ import annotations
@@ -44,29 +44,13 @@ def policy_controls(run: Run, params: Mapping[str, Any], *, inputs_dir: str | Pa
                     seed: int = 0) -> tuple[np.ndarray, bool]:
     """One episode of ``run``'s final policy on its level: the controls the body received ``(steps, n)``
     and whether it succeeded. ``params`` and ``inputs_dir`` are the study's (its skills, key states' bound)."""
-    from ist import executor, transfer
-    from ist.bodies import DEFAULT_BODY
-    from ist.runs import STUDY_DIAYN
-    from ist.study.inputs import bound
-    from ist.study.plan import episode_cap
+    from ist.study.replay import final_policy_steps
 
-    tp = params["transfer"]
-    body = params.get("body", DEFAULT_BODY)
-    agent, _ = transfer.load_policy(run.path / "policy.pt", body=body)
-    env = transfer.make_method_env(run.method, run.family, dict(run.geometry), run.max_steps or episode_cap(tp, run.method),
-                                   inputs=None if run.method == "sac" else bound(inputs_dir, tp["input_clip"]),
-                                   skills_dir=inputs_dir, diayn_dir=Path(inputs_dir) / STUDY_DIAYN,
-                                   skill_obs=tp["skill_obs"], body=body)
-    obs, _ = env.reset(seed=seed)
-    data, ctrl, success = env.unwrapped.data, [], False
-    with executor.torch_threads(run.threads):
-        while True:
-            obs, _, terminated, truncated, info = env.step(agent.act(obs, deterministic=True))
+    ctrl, success = [], False
+    for data, info in final_policy_steps(run, params, inputs_dir=inputs_dir, seed=seed):
+        if info is not None:  # a step: the control the body received for it
             ctrl.append(np.array(data.ctrl, dtype=np.float64))
             success = success or bool(info["success"])
-            if terminated or truncated:
-                break
-    env.close()
     return np.asarray(ctrl), success
 
 
