@@ -375,6 +375,7 @@ STUDY_SCHEMA: dict[str, Any] = {
         "budget": Optional(_budget, None),  # units at another number of episodes (episodes-<n>/ below the runs)
         "reuse": Optional(_reuse, {}),  # methods whose runs come from another study, e.g. {sac: first}
         "slab": Optional(_layout_group, None),  # methods on HCA levels laid out as the authors' slab
+        "frames": Optional(_method_subset, ["ist"]),  # whose final policies Fig. 8 draws (ist.study.frames)
     },
 }
 

@@ -77,11 +77,13 @@ def main(st: Study = FIRST, frames: bool = True, n_boot: int = study.N_BOOT) -> 
                 ret_png, succ_png = study.figure_files(alpha, fam)
                 study.plot_curves(runs, fam_levels, fig / ret_png, kind="return", alpha=alpha, x=x)
                 study.plot_curves(runs, fam_levels, fig / succ_png, kind="success", alpha=alpha, x=x)
+        drawn = params["study"]["frames"]  # the methods whose final policies Fig. 8 draws
         if frames:
             # only the frames not drawn before: a replay on another CPU would draw another episode
-            notes = study.render_ist_frames(runs, params, fig, inputs_dir=st.inputs, keep_dir=out / "figures")
+            notes = [n for m in drawn for n in study.render_policy_frames(  # each note names its method's files
+                runs, params, fig, method=m, inputs_dir=st.inputs, keep_dir=out / "figures")]
         else:  # the frames drawn before stay: the figures directory is swapped in whole
-            kept = [shutil.copy2(f, fig) for f in sorted((out / "figures").glob("ist_*"))
+            kept = [shutil.copy2(f, fig) for m in drawn for f in sorted((out / "figures").glob(f"{m}_*"))
                     if f.suffix in (".png", ".gif")]
             notes = [f"frames: not redrawn (--no-frames); {len(kept)} files drawn before kept"]
     present = len({(r.alpha, r.method, r.level, r.seed) for r in runs})

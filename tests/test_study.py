@@ -567,6 +567,24 @@ def test_fig8_frames_on_the_walker2d_study_render_its_body(tmp_path):
         study.render_ist_frames([run], params, tmp_path / "fig2", inputs_dir=tmp_path / "inputs")
 
 
+def test_the_walker2d_studys_frames_draw_its_bias_policy_hopping_over_the_hurdle(tmp_path):
+    """study.frames names bias on Walker2d: the committed bias run (seed 0, h=0.1, which crosses the line in its
+    evaluated episode) is drawn as bias_<level>.png and .gif; a level with no bias run is skipped by name."""
+    from ist.study.studies import STUDIES
+
+    walker = STUDIES["walker2d"].under(ROOT)
+    params = walker.load_params()
+    assert "bias" in params["study"]["frames"] and load_study(ROOT / "study" / "params.yaml")["study"]["frames"] == ["ist"]
+    runs = [r for r in study.load_runs(walker.runs) if r.method == "bias" and r.level == "hch_d2.2_h0.1"]
+    if not runs:
+        pytest.skip("the Walker2d study's bias run at h=0.1 is not committed")
+    notes = study.render_policy_frames(runs, params, tmp_path, method="bias", inputs_dir=walker.inputs, which="all")
+    assert notes == ["hch_d2.2_h0.1: bias_hch_d2.2_h0.1.png, bias_hch_d2.2_h0.1.gif (seed 0)",
+                     "hch_d2.2_h0.2: skipped, no bias alone run at alpha auto"]
+    assert (tmp_path / "bias_hch_d2.2_h0.1.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert (tmp_path / "bias_hch_d2.2_h0.1.gif").read_bytes()[:6] == b"GIF89a"
+
+
 def test_the_stage_keeps_fig8_with_no_frames(tmp_path, capsys):
     """--no-frames: the frames drawn before stay (the figures directory is swapped in whole); the curves are redrawn."""
     import importlib.util

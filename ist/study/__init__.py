@@ -71,7 +71,7 @@ success rate, not about the final policy.
 from ist.params import FAMILIES, METHODS  # noqa: F401
 from ist.study.bootstrap import CI_LEVEL, N_BOOT, bootstrap_ci, bootstrap_difference_ci  # noqa: F401
 from ist.study.figures import budget_figure_files, figure_files, plot_curves  # noqa: F401
-from ist.study.frames import render_ist_frames  # noqa: F401
+from ist.study.frames import render_ist_frames, render_policy_frames  # noqa: F401
 from ist.study.load import Run, load_runs  # noqa: F401
 from ist.study.plan import (MEASURED_MEMBER_STEPS_PER_S, Level, Unit, alpha_dir, episode_cap,  # noqa: F401
                             estimate_minutes, format_alpha, study_levels, units)

@@ -1,4 +1,5 @@
-"""Fig. 8 of the study: frames of the final IST policy on each family."""
+"""Fig. 8 of the study: frames of a method's final policy on each family (IST's, the paper's figure; any
+method's a study's ``study.frames`` names)."""
 
 from __future__ import annotations
 
@@ -7,16 +8,22 @@ from typing import Any, Mapping, Sequence
 
 from ist.bodies import DEFAULT_BODY
 from ist.params import FAMILIES
+from ist.report import METHOD_LABELS
 from ist.study.load import Run
 from ist.study.plan import episode_cap, format_alpha, study_levels
 
 
-def render_ist_frames(runs: Sequence[Run], params: Mapping[str, Any], out_dir: str | Path, *,
-                      inputs_dir: str | Path = "study/inputs", keep_dir: str | Path | None = None,
-                      alpha: str = "auto", which: str = "last", n_frames: int = 6) -> list[str]:
-    """Fig. 8: frames of the final IST policy on each family (``ist_<level>.png`` strip and ``.gif``).
+def render_ist_frames(runs: Sequence[Run], params: Mapping[str, Any], out_dir: str | Path, **kw: Any) -> list[str]:
+    """Fig. 8: :func:`render_policy_frames` of the IST policies (``ist_<level>.png`` strip and ``.gif``)."""
+    return render_policy_frames(runs, params, out_dir, method="ist", **kw)
 
-    For each family, the IST run of the lowest seed at ``alpha`` on its hardest level
+
+def render_policy_frames(runs: Sequence[Run], params: Mapping[str, Any], out_dir: str | Path, *, method: str = "ist",
+                         inputs_dir: str | Path = "study/inputs", keep_dir: str | Path | None = None,
+                         alpha: str = "auto", which: str = "last", n_frames: int = 6) -> list[str]:
+    """Frames of ``method``'s final policy on each family (``<method>_<level>.png`` strip and ``.gif``).
+
+    For each family, the ``method`` run of the lowest seed at ``alpha`` on its hardest level
     (``which="last"``, the family's last level) or on every level (``"all"``), rendered as
     ``stages/tables.py`` does (deterministic policy, skills sampled), on the study's body. Needs the run's
     ``policy.pt`` and the study's skills and key states' bound (``inputs_dir``: ist.study.inputs);
@@ -27,28 +34,29 @@ def render_ist_frames(runs: Sequence[Run], params: Mapping[str, Any], out_dir: s
     if which not in ("last", "all"):
         raise ValueError(f"which must be 'last' or 'all', got {which!r}")
     alpha = format_alpha(alpha)
-    ist_runs: dict[str, list[Run]] = {}
+    method_runs: dict[str, list[Run]] = {}
     for r in runs:
-        if r.method == "ist" and r.alpha == alpha:
-            ist_runs.setdefault(r.level, []).append(r)
+        if r.method == method and r.alpha == alpha:
+            method_runs.setdefault(r.level, []).append(r)
     notes: dict[str, str] = {}  # by level, in Table 1's order
     todo: list[tuple[Run, Path]] = []
     for fam in FAMILIES:
         fam_levels = study_levels(params, [fam])
         for lv in (fam_levels[-1:] if which == "last" else fam_levels):
-            rs = sorted(ist_runs.get(lv.name, []), key=lambda r: r.seed)
+            rs = sorted(method_runs.get(lv.name, []), key=lambda r: r.seed)
             policy = rs[0].path / "policy.pt" if rs else None
             notes[lv.name] = "to do"
             if policy is None:
-                notes[lv.name] = f"{lv.name}: skipped, no IST run at alpha {alpha}"
+                notes[lv.name] = f"{lv.name}: skipped, no {METHOD_LABELS.get(method, method)} run at alpha {alpha}"
             elif not policy.exists():
                 notes[lv.name] = f"{lv.name}: skipped, {policy} is missing"
-            elif keep_dir is not None and all((Path(keep_dir) / f"ist_{lv.name}{x}").exists() for x in (".png", ".gif")):
+            elif keep_dir is not None and all((Path(keep_dir) / f"{method}_{lv.name}{x}").exists()
+                                              for x in (".png", ".gif")):
                 import shutil
 
                 for x in (".png", ".gif"):
-                    shutil.copy2(Path(keep_dir) / f"ist_{lv.name}{x}", Path(out_dir) / f"ist_{lv.name}{x}")
-                notes[lv.name] = f"{lv.name}: ist_{lv.name}.png, ist_{lv.name}.gif kept (drawn before)"
+                    shutil.copy2(Path(keep_dir) / f"{method}_{lv.name}{x}", Path(out_dir) / f"{method}_{lv.name}{x}")
+                notes[lv.name] = f"{lv.name}: {method}_{lv.name}.png, {method}_{lv.name}.gif kept (drawn before)"
             else:
                 todo.append((rs[0], policy))
     from ist.study import inputs as study_inputs
@@ -61,21 +69,24 @@ def render_ist_frames(runs: Sequence[Run], params: Mapping[str, Any], out_dir: s
     if todo:
         from ist import executor, transfer
         from ist.render import render_frames, save_gif, save_strip
+        from ist.runs import STUDY_DIAYN
 
         tp, body = params["transfer"], params.get("body", DEFAULT_BODY)
         inputs = study_inputs.bound(inputs_dir, tp["input_clip"])
         out_dir = Path(out_dir)
         for r, policy in todo:
             agent, _ = transfer.load_policy(policy, body=body)
-            cap = r.max_steps or episode_cap(tp, "ist")
+            cap = r.max_steps or episode_cap(tp, method)
             # the policy as trained and evaluated: deterministic, its skills sampled (as stages/tables.py draws it)
-            env = transfer.make_method_env("ist", r.family, dict(r.geometry), cap, inputs=inputs,
-                                           skills_dir=inputs_dir, skill_obs=tp["skill_obs"], body=body,
-                                           render_mode="rgb_array", width=320, height=240)
+            env = transfer.make_method_env(method, r.family, dict(r.geometry), cap,
+                                           inputs=None if method == "sac" else inputs, skills_dir=inputs_dir,
+                                           diayn_dir=Path(inputs_dir) / STUDY_DIAYN,
+                                           skill_obs=tp["skill_obs"], body=body, render_mode="rgb_array",
+                                           width=320, height=240)
             with executor.torch_threads(r.threads):  # as it trained: another count rounds it into another episode
                 frames = render_frames(env, policy=lambda o, a=agent: a.act(o, deterministic=True), steps=cap,
                                        every=4)
-            save_gif(frames, out_dir / f"ist_{r.level}.gif", fps=5)
-            save_strip(frames, out_dir / f"ist_{r.level}.png", n=n_frames)
-            notes[r.level] = f"{r.level}: ist_{r.level}.png, ist_{r.level}.gif (seed {r.seed})"
+            save_gif(frames, out_dir / f"{method}_{r.level}.gif", fps=5)
+            save_strip(frames, out_dir / f"{method}_{r.level}.png", n=n_frames)
+            notes[r.level] = f"{r.level}: {method}_{r.level}.png, {method}_{r.level}.gif (seed {r.seed})"
     return list(notes.values())

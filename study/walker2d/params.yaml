@@ -45,3 +45,4 @@ study:
   arm_levels: null
   threads: 1             # torch threads a unit trains with: two units side by side fill a 2-core CPU
   by_level: [ist, pst, pss, sac, bias]  # one population a level, each written when done (a resumable unit)
+  frames: [ist, bias, sac]  # Fig. 8 of each: one action on all six joints, and six free joints, beside IST
