@@ -6,7 +6,6 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
-from ist.bodies import DEFAULT_BODY
 from ist.params import FAMILIES
 from ist.report import METHOD_LABELS
 from ist.study.load import Run
@@ -67,22 +66,16 @@ def render_policy_frames(runs: Sequence[Run], params: Mapping[str, Any], out_dir
             notes[r.level] = f"{r.level}: skipped, {'; '.join(bad)}"
         todo = []
     if todo:
-        from ist import executor, transfer
+        from ist import executor
         from ist.render import render_frames, save_gif, save_strip
-        from ist.runs import STUDY_DIAYN
+        from ist.study.replay import final_policy_env
 
-        tp, body = params["transfer"], params.get("body", DEFAULT_BODY)
-        inputs = study_inputs.bound(inputs_dir, tp["input_clip"])
         out_dir = Path(out_dir)
-        for r, policy in todo:
-            agent, _ = transfer.load_policy(policy, body=body)
-            cap = r.max_steps or episode_cap(tp, method)
+        for r, _ in todo:
             # the policy as trained and evaluated: deterministic, its skills sampled (as stages/tables.py draws it)
-            env = transfer.make_method_env(method, r.family, dict(r.geometry), cap,
-                                           inputs=None if method == "sac" else inputs, skills_dir=inputs_dir,
-                                           diayn_dir=Path(inputs_dir) / STUDY_DIAYN,
-                                           skill_obs=tp["skill_obs"], body=body, render_mode="rgb_array",
-                                           width=320, height=240)
+            agent, env = final_policy_env(r, params, inputs_dir=inputs_dir, render_mode="rgb_array", width=320,
+                                          height=240)
+            cap = r.max_steps or episode_cap(params["transfer"], method)
             with executor.torch_threads(r.threads):  # as it trained: another count rounds it into another episode
                 frames = render_frames(env, policy=lambda o, a=agent: a.act(o, deterministic=True), steps=cap,
                                        every=4)

@@ -117,10 +117,9 @@ def write_reach(study: Study = FIRST, families: Sequence[str] | None = None) -> 
     from ist.bodies import DEFAULT_BODY, get_body
     from ist.io import write_text
     from ist.params import ALL_METHODS, FAMILIES, ParamError
-    from ist.report import FAMILY_LABELS, level_label
     from ist.study import inputs
     from ist.study.load import load_runs
-    from ist.study.plan import study_levels
+    from ist.study.order import level_labels, level_places
 
     bad = sorted(set(families or []) - set(FAMILIES))
     if bad:
@@ -128,15 +127,14 @@ def write_reach(study: Study = FIRST, families: Sequence[str] | None = None) -> 
     csv, md = study.reports / "reach.csv", study.reports / "reach.md"
     params = study.load_params()
     inputs.require(study.inputs, what="ist study reach: ")
-    rows = reach_rows(load_runs(study.runs), params, inputs_dir=study.inputs, families=families, progress=print)
+    runs = load_runs(study.runs)
+    rows = reach_rows(runs, params, inputs_dir=study.inputs, families=families, progress=print)
     if families and csv.exists():  # keep the families not rerun
         old = pd.read_csv(csv, dtype={"alpha": str})
         rows = old[~old.family.isin(families)].to_dict("records") + rows
-    levels = study_levels(params)  # Table 1's order
-    order = {lv.name: i for i, lv in enumerate(levels)}
-    methods = {m: i for i, m in enumerate(ALL_METHODS)}
-    rows.sort(key=lambda r: (order[r["level"]], r["alpha"], methods[r["method"]], r["seed"]))
-    labels = {lv.name: f"{FAMILY_LABELS[lv.family]} {level_label(lv.geometry)}" for lv in levels}
+    places, methods = level_places(params, runs), {m: i for i, m in enumerate(ALL_METHODS)}  # Table 1's order first
+    rows.sort(key=lambda r: (places[r["level"]], r["alpha"], methods[r["method"]], r["seed"]))
+    labels = level_labels(runs)
     write_text(csv, pd.DataFrame(rows, columns=COLUMNS).to_csv(index=False, float_format="%.4g"))
     start = get_body(params.get("body", DEFAULT_BODY)).torso_start_z
     write_text(md, "Final policies, one deterministic episode each: the torso's largest x (and its largest height "

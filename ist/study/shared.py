@@ -98,21 +98,18 @@ def write_shared(study: Study) -> None:
 
     from ist.io import write_text
     from ist.params import ALL_METHODS
-    from ist.report import FAMILY_LABELS, METHOD_LABELS, level_label
+    from ist.report import METHOD_LABELS
     from ist.study import inputs
     from ist.study.load import load_runs
-    from ist.study.plan import study_levels
+    from ist.study.order import level_labels, level_places
 
     params = study.load_params()
     inputs.require(study.inputs, what="shared: ")
     runs = load_runs(study.runs)
     rows = shared_rows(runs, params, inputs_dir=study.inputs, progress=print)
-    order = {lv.name: i for i, lv in enumerate(study_levels(params))}  # Table 1's, then the others (the slab's)
-    numbers = {r.level: tuple(v for k, v in sorted(r.geometry.items()) if k != "layout") for r in runs}
-    methods = {m: i for i, m in enumerate(ALL_METHODS)}
-    rows.sort(key=lambda r: (order.get(r["level"], len(order)), numbers[r["level"]], r["alpha"] != "auto", r["alpha"],
-                             methods[r["method"]], r["seed"]))
-    labels = {r.level: f"{FAMILY_LABELS[r.family]} {level_label(dict(r.geometry))}" for r in runs}
+    places, methods = level_places(params, runs), {m: i for i, m in enumerate(ALL_METHODS)}
+    rows.sort(key=lambda r: (places[r["level"]], r["alpha"] != "auto", r["alpha"], methods[r["method"]], r["seed"]))
+    labels = level_labels(runs)
     csv, md = study.reports / "shared.csv", study.reports / "shared.md"
     write_text(csv, pd.DataFrame(rows, columns=COLUMNS).to_csv(index=False, float_format="%.4g"))
     write_text(md, "Final policies, one episode each as the study evaluates them (their mean action, the skills' "

@@ -74,6 +74,7 @@ stages:
     - stages/study_shared.py
     - ist/study/shared.py
     - ist/study/replay.py
+    - ist/study/order.py
     - ist/study/load.py
     - ist/study/inputs.py
     - ist/study/plan.py
