@@ -103,6 +103,7 @@ def test_bad_values_name_the_key_and_what_is_allowed(path, value, message):
     ("study.arm_levels", ["hch_d2.2_h0.3", 3], r"study\.arm_levels must be a non-empty list of distinct level names"),
     ("study.by_level", ["pss", "ppo"], r"study\.by_level: unknown method 'ppo'; allowed: ist, pst, pss, sac"),
     ("study.threads", 0, r"study\.threads must be an integer >= 1, got 0$"),
+    ("study.frames", ["ist", "ppo"], r"study\.frames: unknown method 'ppo'; allowed: ist, pst, pss, sac"),
     ("study.budget", [{"episodes": 1000, "methods": ["ist"], "levels": ["hch_d2.2_h0.3"]},
                       {"episodes": 500, "methods": ["sac"], "levels": ["hch_d2.2_h0.3"]}],
      r"^study\.budget: every group has one number of episodes .*got \[500, 1000\]$"),
