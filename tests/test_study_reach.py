@@ -65,11 +65,13 @@ def test_reach_markdown_means_over_seeds_and_counts_successes():
             "final_x": 0.0, "steps": 500}
     rows = [{**base, "method": "ist", "seed": 0, "max_x": 1.0, "max_rise": 0.25, "success": False, "flipped": 0.0},
             {**base, "method": "ist", "seed": 1, "max_x": 3.0, "max_rise": 0.75, "success": True, "flipped": 0.0},
-            {**base, "method": "sac", "seed": 0, "max_x": 0.4, "max_rise": 0.1, "success": False, "flipped": 0.9}]
+            {**base, "method": "sac", "seed": 0, "max_x": 0.4, "max_rise": 0.1, "success": False, "flipped": 0.9},
+            {**base, "method": "bias", "seed": 0, "max_x": 1.5, "max_rise": 0.2, "success": True, "flipped": 0.0}]
     md = reach.reach_markdown(rows, {"hcu_h0.25": "HCU h=0.25"})
     assert "| HCU h=0.25 (obstacle at x 1.0; x > 6) |" in md
     assert "| IST | 2.0 m (0.50 m), 1/2 |" in md
     assert "| SAC | 0.4 m (0.10 m), 0/1, flipped 90 % |" in md
+    assert "| bias alone | 1.5 m (0.20 m), 1/1 |" in md  # the tables' label, not the method's name
 
 
 def test_the_command_refuses_an_unknown_family_before_any_work(tmp_path):

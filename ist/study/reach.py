@@ -22,6 +22,7 @@ from typing import Any, Iterable, Mapping, Sequence
 import numpy as np
 
 from ist.markdown import markdown_table
+from ist.methods import label
 from ist.study.load import Run
 from ist.study.studies import FIRST, Study
 
@@ -103,7 +104,7 @@ def reach_markdown(rows: Sequence[Mapping[str, Any]], level_labels: Mapping[str,
                              f"{np.mean([r['max_x'] for r in rs]):.1f} m ({np.mean([r['max_rise'] for r in rs]):.2f} m), "
                              f"{sum(bool(r['success']) for r in rs)}/{len(rs)}"
                              + (f", flipped {100 * f:.0f} %" if (f := np.mean([r['flipped'] for r in rs])) >= 0.01 else ""))
-            rows.append([method.upper() + ("" if alpha == "auto" else f", alpha {alpha}"), *cells])
+            rows.append([label(method) + ("" if alpha == "auto" else f", alpha {alpha}"), *cells])
         out += [markdown_table(["method", *heads], rows)]
     return "\n".join(out)
 
