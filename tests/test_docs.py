@@ -409,6 +409,36 @@ def test_the_second_bodys_line_gives_each_run_method_its_cells_and_names_the_res
     assert empty.endswith("finished: not run yet: IST, PST, PSS, SAC, bias alone.\n")
 
 
+def test_the_second_bodys_line_answers_with_ist_minus_bias_and_the_shared_share_once_both_have_runs():
+    """body_front with ``differences`` and ``shared``: IST − bias alone per level with its verdict, then each run
+    method's mean share over seeds (a level without runs: ``not run yet``); nothing of either before IST has a run."""
+    import pandas as pd
+
+    from ist.study.beside import body_front
+    from ist.study.plan import Level
+
+    levels = [Level("hch", f"hch_d2.2_h{h}", {"d": 2.2, "h": h}) for h in (0.1, 0.2)]
+    table = pd.DataFrame([("ist", "hch_d2.2_h0.1", 0.4, 0.3, 0.5), ("bias", "hch_d2.2_h0.1", 0.2, 0.1, 0.3),
+                          ("bias", "hch_d2.2_h0.2", 0.1, 0.0, 0.2)],
+                         columns=["method", "level", "success_rate", "ci_low", "ci_high"])
+    diffs = pd.DataFrame([("hch", "hch_d2.2_h0.1", "auto", "bias", 0.2, 0.05, 0.35),
+                          ("hch", "hch_d2.2_h0.1", "auto", "sac", -0.1, -0.3, 0.1)],
+                         columns=["family", "level", "alpha", "versus", "difference", "ci_low", "ci_high"])
+    shared = pd.DataFrame([("ist", "auto", "hch_d2.2_h0.1", 0, 0.3), ("ist", "auto", "hch_d2.2_h0.1", 1, 0.5),
+                           ("bias", "auto", "hch_d2.2_h0.1", 0, 1.0), ("bias", "auto", "hch_d2.2_h0.2", 0, 1.0)],
+                          columns=["method", "alpha", "level", "seed", "shared"])
+    params = {"body": "walker2d", "study": {"seeds": [0, 1, 2], "steps": 120000,
+                                            "by_level": ["ist", "pst", "pss", "sac", "bias"]}}
+    line = body_front(table, levels, params, Path("r"), differences=diffs, shared=shared)
+    assert line.endswith("not run yet: PST, PSS, SAC. IST − bias alone, in points ([differences](r/differences.csv)): "
+                         "+20.0 [+5.0, +35.0] (IST leads) and not run yet. Share of the final policies' control in one "
+                         "action on all joints (1: bias alone's; [shared](r/shared.md)): IST 0.40 and not run yet; "
+                         "bias alone 1.00 and 1.00.\n")
+    without_ist = body_front(table[table["method"] != "ist"], levels, params, Path("r"), differences=diffs,
+                             shared=shared)
+    assert "IST − bias" not in without_ist and "Share" not in without_ist
+
+
 def test_the_rate_grid_colours_each_cell_by_its_rate_in_its_column(tmp_path: Path):
     """plot_rate_grid: a 100 % cell is the colour map's darkest, left of a 0 % cell's palest, then the grey of the
     paper's '—'; a row of the wrong length is refused."""

@@ -260,9 +260,12 @@ def _except_budget(params: Mapping[str, Any]) -> str:
     return f", except the rows at {' and '.join(f'{e:,}' for e in budgets)} episodes" if budgets else ""
 
 
-def body_front(table: pd.DataFrame, levels: Sequence[Level], params: Mapping[str, Any], reports: Path) -> str:
+def body_front(table: pd.DataFrame, levels: Sequence[Level], params: Mapping[str, Any], reports: Path,
+               differences: pd.DataFrame | None = None, shared: pd.DataFrame | None = None) -> str:
     """The README's line on a second body's study: each method's cells over its levels, in the study's ``by_level``
-    order (IST first), then the methods with no committed run yet.
+    order (IST first), then the methods with no committed run yet; where IST has runs, the two measures that answer
+    "is IST mostly a bias here?": IST minus bias alone (``differences``, the study's ``differences.csv``) and each
+    method's share of its control in one action on all joints (``shared``, its ``shared.csv``, mean over seeds).
 
     ``table`` is that study's ``table.csv``; its runs count the episodes they finished within ``study.steps``.
     """
@@ -274,11 +277,35 @@ def body_front(table: pd.DataFrame, levels: Sequence[Level], params: Mapping[str
     budget = f"{s['steps']:,} env steps a run" if s.get("steps") else f"{s['episodes']:,} episodes a run"
     rates = "; ".join(f"{METHOD_LABELS.get(m, m)} " + " and ".join(cells.get((m, lv.name), MISSING_CELL)
                                                                     for lv in levels) for m in run)
-    return (f"**On a second body, {BODY_LABELS.get(params['body'], params['body'])}**, {where}, {len(s['seeds'])} "
+    line = (f"**On a second body, {BODY_LABELS.get(params['body'], params['body'])}**, {where}, {len(s['seeds'])} "
             f"seeds × {budget} ([table]({(reports / 'table.md').as_posix()}), "
             f"[results](docs/results.md#a-second-body)), success in % of the episodes each run finished: "
             + "; ".join(([rates] if rates else []) + ([f"not run yet: {', '.join(pending)}"] if pending else []))
-            + ".\n")
+            + ".")
+    return line + _bias_answer(levels, reports, differences, shared, run) + "\n"
+
+
+def _bias_answer(levels: Sequence[Level], reports: Path, differences: pd.DataFrame | None,
+                 shared: pd.DataFrame | None, run: Sequence[str]) -> str:
+    """`` IST − bias alone: ... ; one action on all joints: ...`` where IST and bias alone have runs, else nothing."""
+    if "ist" not in run or "bias" not in run:
+        return ""
+    out = ""
+    if differences is not None and len(differences):
+        d = {r.level: r for r in differences.itertuples(index=False) if r.versus == "bias" and r.alpha == "auto"}
+        cells = [f"{difference_text(d[lv.name].difference, d[lv.name].ci_low, d[lv.name].ci_high)} "
+                 f"({verdict(d[lv.name].ci_low, d[lv.name].ci_high)})" if lv.name in d else MISSING_CELL
+                 for lv in levels]
+        out += (f" IST − bias alone, in points ([differences]({(reports / 'differences.csv').as_posix()})): "
+                + " and ".join(cells) + ".")
+    if shared is not None and len(shared):
+        means = shared[shared["alpha"] == "auto"].groupby(["method", "level"])["shared"].mean()
+        parts = [f"{METHOD_LABELS.get(m, m)} " + " and ".join(f"{means[(m, lv.name)]:.2f}" if (m, lv.name) in means
+                                                              else MISSING_CELL for lv in levels)
+                 for m in run if m in set(means.index.get_level_values(0))]
+        out += (f" Share of the final policies' control in one action on all joints (1: bias alone's; "
+                f"[shared]({(reports / 'shared.md').as_posix()})): " + "; ".join(parts) + ".")
+    return out
 
 
 #: The bodies' names on the README's front (``body`` in params).
@@ -299,8 +326,10 @@ def front_blocks(st: Study, first: Study, body: Study) -> dict[str, str]:
               f"cells are at {PAPER_EPISODES:,} episodes, so compare in order, not in level{_except_budget(params)}.*\n")
     body_params = body.load_params()
     body_table = pd.read_csv(body.reports / "table.csv", dtype={"alpha": str})
+    extra = {name: pd.read_csv(body.reports / f"{name}.csv", dtype={"alpha": str})
+             for name in ("differences", "shared") if (body.reports / f"{name}.csv").is_file()}
     return {"authors-figure": figure, "authors-front": front_table(grid, budget, first_table, levels),
-            "walker2d-front": body_front(body_table, study_levels(body_params), body_params, body.reports)}
+            "walker2d-front": body_front(body_table, study_levels(body_params), body_params, body.reports, **extra)}
 
 
 def redraw(text: str, blocks: Mapping[str, str]) -> str:
