@@ -486,6 +486,9 @@ def test_the_readmes_figure_holds_the_readmes_table():
     assert [i for i, c in enumerate(budget_row) if c] == [i for i, lv in enumerate(levels) if lv.name in at_budget]
     rate, lo, hi = budget_row[[lv.name for lv in levels].index("hcu_h0.3")]
     assert lo < rate < hi and f"{rate:.1f} [{lo:.1f}, {hi:.1f}]" == table["IST, their published skills, 1000 episodes"][7]
+    budget_labels = [k for k in table if k.endswith(" episodes")]
+    assert "SAC, no skills, 1000 episodes" in budget_labels  # a method of the first study's rows keeps their label
+    assert all(k.rsplit(", ", 1)[0] in {lb for lb, _, _ in beside.FRONT_ROWS} for k in budget_labels), budget_labels
 
 
 def test_removed_keys_are_gone_from_the_schema():

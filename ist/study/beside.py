@@ -158,7 +158,8 @@ def front_table(grid: pd.DataFrame, budget: pd.DataFrame, first: pd.DataFrame, l
         rows.append([label, *(f"*{paper_cell(m, lv.name)}*" if where == "paper" else src[where].get((m, lv.name), "·")
                               for lv in levels)])
     for (method, episodes), cells in _budget_cells(budget).items():
-        label = next((lb for lb, where, m in FRONT_ROWS if where == "authors" and m == method), method)
+        label = next((lb for at in ("authors", "first") for lb, where, m in FRONT_ROWS if where == at and m == method),
+                     method)
         rows.append([f"{label}, {episodes} episodes",
                      *(cell_text(*cells[lv.name]) if lv.name in cells else "" for lv in levels)])
     return markdown_table(header, rows)
