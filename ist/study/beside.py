@@ -288,7 +288,8 @@ def body_front(table: pd.DataFrame, levels: Sequence[Level], params: Mapping[str
 
 def _bias_answer(levels: Sequence[Level], reports: Path, differences: pd.DataFrame | None,
                  shared: pd.DataFrame | None, run: Sequence[str]) -> str:
-    """`` IST − bias alone: ... ; one action on all joints: ...`` where IST and bias alone have runs, else nothing."""
+    """`` IST − bias alone, in points (...): ... Share of the final policies' control in one action on all joints
+    (...): ...`` where IST and bias alone have runs, else nothing."""
     if "ist" not in run or "bias" not in run:
         return ""
     out = ""
@@ -301,9 +302,10 @@ def _bias_answer(levels: Sequence[Level], reports: Path, differences: pd.DataFra
                 + " and ".join(cells) + ".")
     if shared is not None and len(shared):
         means = shared[shared["alpha"] == "auto"].groupby(["method", "level"])["shared"].mean()
+        measured = set(means.index.get_level_values(0))
         parts = [f"{METHOD_LABELS.get(m, m)} " + " and ".join(f"{means[(m, lv.name)]:.2f}" if (m, lv.name) in means
                                                               else MISSING_CELL for lv in levels)
-                 for m in run if m in set(means.index.get_level_values(0))]
+                 for m in run if m in measured]
         out += (f" Share of the final policies' control in one action on all joints (1: bias alone's; "
                 f"[shared]({(reports / 'shared.md').as_posix()})): " + "; ".join(parts) + ".")
     return out

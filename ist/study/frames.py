@@ -38,7 +38,7 @@ def render_policy_frames(runs: Sequence[Run], params: Mapping[str, Any], out_dir
         if r.method == method and r.alpha == alpha:
             method_runs.setdefault(r.level, []).append(r)
     notes: dict[str, str] = {}  # by level, in Table 1's order
-    todo: list[tuple[Run, Path]] = []
+    todo: list[Run] = []
     for fam in FAMILIES:
         fam_levels = study_levels(params, [fam])
         for lv in (fam_levels[-1:] if which == "last" else fam_levels):
@@ -57,12 +57,12 @@ def render_policy_frames(runs: Sequence[Run], params: Mapping[str, Any], out_dir
                     shutil.copy2(Path(keep_dir) / f"{method}_{lv.name}{x}", Path(out_dir) / f"{method}_{lv.name}{x}")
                 notes[lv.name] = f"{lv.name}: {method}_{lv.name}.png, {method}_{lv.name}.gif kept (drawn before)"
             else:
-                todo.append((rs[0], policy))
+                todo.append(rs[0])
     from ist.study import inputs as study_inputs
 
     bad = study_inputs.problems(inputs_dir) if todo else []
     if bad:
-        for r, _ in todo:
+        for r in todo:
             notes[r.level] = f"{r.level}: skipped, {'; '.join(bad)}"
         todo = []
     if todo:
@@ -71,7 +71,7 @@ def render_policy_frames(runs: Sequence[Run], params: Mapping[str, Any], out_dir
         from ist.study.replay import final_policy_env
 
         out_dir = Path(out_dir)
-        for r, _ in todo:
+        for r in todo:
             # the policy as trained and evaluated: deterministic, its skills sampled (as stages/tables.py draws it)
             agent, env = final_policy_env(r, params, inputs_dir=inputs_dir, render_mode="rgb_array", width=320,
                                           height=240)
